@@ -1,0 +1,51 @@
+# Packing suite configuration. Every key is optional; the values below are the
+# built-in defaults. Lengths in metres, angles in radians.
+box:
+  length: 0.40
+  width: 0.40
+  height: 0.30
+  resolution: 200          # box heightmap pixels along x (100 / 200 / 400)
+sim:
+  time_step: 0.004166666666666667
+  release_clearance: 0.004
+  max_settle_time: 2.0
+  min_settle_time: 0.1
+  linear_speed_threshold: 0.01
+  angular_speed_threshold: 0.05
+  position_tolerance: 0.02  # stability: settled within 2 cm ...
+  angle_tolerance: 0.5235987755982988  # ... and pi/6 of the planned pose
+  lateral_friction: 0.6
+  object_density: 500.0
+  freeze_settled: true
+pool:
+  sources: [ycb, pybullet]
+  min_largest_side: 0.03
+  pybullet_random_urdfs: 60
+  easy_min_bbox_fill: 0.45
+  easy_min_convexity: 0.85
+  easy_min_thinness: 0.15
+  decomposition_max_hulls: 16
+  decomposition_resolution: 50000
+  convex_enough: 0.92
+  excluded: []
+orientations:
+  roll_pitch_interval: 1.5707963267948966  # pi/2 (pi/4 supported)
+  yaw_interval: 1.5707963267948966
+objective:
+  alpha: 0.75
+  beta: 0.25
+  gamma: 0.25
+heightmaps:
+  height_quantum: 0.001
+heuristics:
+  hm_resolution: 100
+  hm_tie_break: 0.01
+  stable_contact_tolerance: 0.003
+  stable_max_candidates: 300
+  stable_min_support: 3
+cases:
+  items: 50
+  scale_min: 0.8
+  scale_max: 1.2
+  test_fraction: 0.3
+top_k: 20

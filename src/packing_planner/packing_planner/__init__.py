@@ -1,0 +1,1 @@
+"""Sequence and placement planning for irregular object packing."""

@@ -1,0 +1,26 @@
+"""ament_python package packing_planner (also pip-installable into a plain venv)."""
+from setuptools import find_packages, setup
+
+PACKAGE = "packing_planner"
+
+setup(
+    name=PACKAGE,
+    version="0.1.0",
+    packages=find_packages(exclude=["test"]),
+    data_files=[
+        ("share/ament_index/resource_index/packages", ["resource/" + PACKAGE]),
+        ("share/" + PACKAGE, ["package.xml"]),
+    ],
+    install_requires=["setuptools"],
+    zip_safe=True,
+    maintainer="Packing planner maintainers",
+    description=open("package.xml").read().split("<description>")[1].split("</description>")[0],
+    license="Apache-2.0",
+    entry_points={
+        "console_scripts": [
+            'packing = packing_planner.cli:main',
+            'manager_node = packing_planner.manager_node:main',
+            'worker_node = packing_planner.worker_node:main',
+        ],
+    },
+)
