@@ -23,6 +23,7 @@
   <exec_depend>python3-pybullet-pip</exec_depend>
   <exec_depend>packing_sim</exec_depend>
 
+  <exec_depend>packing_msgs_py</exec_depend>
   <test_depend>python3-pytest</test_depend>
 
   <export>

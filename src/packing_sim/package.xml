@@ -22,6 +22,7 @@
   <exec_depend>python3-trimesh-pip</exec_depend>
   <exec_depend>python3-pybullet-pip</exec_depend>
 
+  <exec_depend>packing_msgs_py</exec_depend>
   <test_depend>python3-pytest</test_depend>
 
   <export>

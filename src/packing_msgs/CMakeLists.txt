@@ -1,0 +1,25 @@
+cmake_minimum_required(VERSION 3.8)
+project(packing_msgs)
+
+find_package(ament_cmake REQUIRED)
+find_package(rosidl_default_generators REQUIRED)
+find_package(std_msgs REQUIRED)
+find_package(geometry_msgs REQUIRED)
+find_package(sensor_msgs REQUIRED)
+
+rosidl_generate_interfaces(${PROJECT_NAME}
+  "msg/ObjectViews.msg"
+  "msg/ObjectCatalog.msg"
+  "msg/Placement.msg"
+  "msg/PlacementArray.msg"
+  "msg/PackingMetrics.msg"
+  "srv/SelectObject.srv"
+  "srv/PlanPlacement.srv"
+  "srv/PlanPacking.srv"
+  "srv/ResetScene.srv"
+  "srv/ApplyPlacement.srv"
+  DEPENDENCIES std_msgs geometry_msgs sensor_msgs
+)
+
+ament_export_dependencies(rosidl_default_runtime)
+ament_package()

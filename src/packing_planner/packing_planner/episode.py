@@ -1,0 +1,137 @@
+"""One packing episode: sequence policy -> placement policy -> simulator, until done.
+
+The episode ends when every object is in the box or no remaining object has a
+legal placement. An object found without a legal placement is dropped for good
+(the box only fills up), and so is one whose placement raised an error: the
+rest of the plan goes on.
+"""
+from __future__ import annotations
+
+import logging
+import time
+from dataclasses import dataclass, field
+from typing import Callable, Sequence
+
+import numpy as np
+
+from packing_sim.object_model import ObjectInstance
+from packing_sim.simulator import PackingSimulator
+
+from .box_heightmap import validate_heightmap
+from .config import PackingConfig
+from .landing import placement_pose
+from .metrics import compactness, objective, pyramidality, stability_rate
+from .object_heightmaps import OrientedHeightmaps, instance_heightmaps
+from packing_msgs_py.plan import EpisodeMetrics, PackingPlan, PlannedPlacement
+from .policies.base import PackingState, PlacementPolicy, SequencePolicy
+
+LOG = logging.getLogger(__name__)
+
+
+@dataclass
+class EpisodeResult:
+    """The plan plus the final box heightmap and the time spent preparing heightmaps."""
+
+    plan: PackingPlan
+    box_heightmap: np.ndarray
+    heightmap_time_s: float
+    orientations: dict[int, int] = field(default_factory=dict)  # object id -> distinct orientations
+
+
+def case_heightmaps(
+    case: Sequence[ObjectInstance], config: PackingConfig
+) -> tuple[dict[int, list[OrientedHeightmaps]], float]:
+    """Top/bottom heightmaps of every orientation of every case object, and the seconds it took."""
+    start = time.perf_counter()
+    maps = {instance.instance_id: instance_heightmaps(instance, config) for instance in case}
+    return maps, time.perf_counter() - start
+
+
+def run_episode(
+    case: Sequence[ObjectInstance],
+    sequence: SequencePolicy,
+    placement: PlacementPolicy,
+    simulator: PackingSimulator,
+    config: PackingConfig,
+    plan: PackingPlan,
+    heightmaps: dict[int, list[OrientedHeightmaps]] | None = None,
+    on_placement: Callable[[PlannedPlacement], None] | None = None,
+    deadline: float | None = None,
+) -> EpisodeResult:
+    """Pack `case` into the simulator's box, filling `plan` (placements, skipped, metrics).
+
+    `deadline` is a time.monotonic() value after which no new object is started.
+    """
+    heightmap_time = 0.0
+    if heightmaps is None:
+        heightmaps, heightmap_time = case_heightmaps(case, config)
+    box = config.box
+    simulator.reset()
+    box_heightmap = validate_heightmap(simulator.scan_heightmap(), box.shape, box.height)
+    remaining = list(case)
+    packed_volume = 0.0
+    while remaining:
+        if deadline is not None and time.monotonic() > deadline:
+            plan.skipped.extend({"object_id": o.instance_id, "reason": "time budget exhausted"} for o in remaining)
+            break
+        start = time.perf_counter()
+        state = PackingState(box_heightmap, tuple(remaining), packed_volume)
+        chosen = None
+        for instance in sequence.rank(state):
+            choice = placement.choose(box_heightmap, heightmaps[instance.instance_id])
+            if choice is not None:
+                chosen = (instance, choice)
+                break
+            remaining.remove(instance)
+            plan.skipped.append({"object_id": instance.instance_id, "reason": "no legal placement"})
+        if chosen is None:
+            break
+        instance, choice = chosen
+        planning_time = time.perf_counter() - start
+        remaining.remove(instance)
+        position, quaternion = placement_pose(choice.heightmaps, choice.row, choice.col, choice.z, box.pixel_size)
+        try:
+            outcome = simulator.place(instance, position, quaternion)
+        except Exception as err:  # a broken object must not lose the rest of the plan
+            LOG.error("placing object %d (%s) failed: %s", instance.instance_id, instance.model.name, err)
+            plan.skipped.append({"object_id": instance.instance_id, "reason": f"simulation failed: {err}"})
+            continue
+        placed = PlannedPlacement(
+            step=len(plan.placements),
+            object_id=instance.instance_id,
+            object_name=instance.model.name,
+            mesh_path=instance.model.mesh_path,
+            scale=instance.scale,
+            position=tuple(float(v) for v in position),
+            quaternion=tuple(float(v) for v in quaternion),
+            orientation_index=choice.heightmaps.orientation.index,
+            score=float(choice.score),
+            stable=bool(outcome.stable),
+            inside_box=bool(outcome.inside_box),
+            settled_position=tuple(float(v) for v in outcome.settled_position),
+            settled_quaternion=tuple(float(v) for v in outcome.settled_quaternion),
+            planning_time_s=planning_time,
+        )
+        plan.placements.append(placed)
+        if outcome.inside_box:
+            packed_volume += instance.volume
+        if on_placement is not None:
+            on_placement(placed)
+        box_heightmap = validate_heightmap(simulator.scan_heightmap(), box.shape, box.height)
+    placed_ids = {p.object_id for p in plan.placements if p.inside_box}
+    plan.unpacked = sorted(o.instance_id for o in case if o.instance_id not in placed_ids)
+    plan.metrics = episode_metrics(plan, packed_volume, box_heightmap, config)
+    counts = {k: len(v) for k, v in heightmaps.items()}
+    return EpisodeResult(plan, box_heightmap, heightmap_time, counts)
+
+
+def episode_metrics(
+    plan: PackingPlan, packed_volume: float, box_heightmap: np.ndarray, config: PackingConfig
+) -> EpisodeMetrics:
+    """C, P, S, objects packed, latency per object and J of a finished episode."""
+    c = compactness(packed_volume, box_heightmap, config.box)
+    p = pyramidality(packed_volume, box_heightmap, config.box)
+    s = stability_rate([placement.stable for placement in plan.placements])
+    latency = float(np.mean([x.planning_time_s for x in plan.placements])) if plan.placements else 0.0
+    packed = sum(1 for x in plan.placements if x.inside_box)
+    return EpisodeMetrics(c, p, s, packed, latency, objective(c, p, s, config.objective))

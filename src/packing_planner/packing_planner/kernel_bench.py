@@ -1,0 +1,130 @@
+"""`packing bench-kernels`: times of the planner's kernels, measured side by side.
+
+Rows: heightmaps per object (all orientations), landing-height maps per object
+(all orientations; the level-set dilation kernel next to the plain numpy
+shift-and-max loop it replaces, with their ratio), one decision of each
+heuristic placement policy on a half-full box, and one settle in PyBullet.
+"""
+from __future__ import annotations
+
+import statistics
+import time
+from typing import Callable
+
+import numpy as np
+
+from packing_sim.object_model import ObjectInstance
+from packing_sim.simulator import PackingSimulator
+
+from .cases import physics_ready
+from .config import PackingConfig
+from .episode import case_heightmaps, run_episode
+from .landing import landing_height_map
+from .methods import make_method
+from .object_heightmaps import instance_heightmaps
+from packing_msgs_py.plan import PackingPlan
+from .policies.placement import HeightmapMinimization, PackItPlacement, StableHeightmapMinimization
+
+BENCH_OBJECTS = (
+    "ycb/003_cracker_box",
+    "ycb/024_bowl",
+    "ycb/035_power_drill",
+    "ycb/025_mug",
+    "ycb/011_banana",
+    "ycb/006_mustard_bottle",
+)
+
+
+def landing_height_map_shift_loop(box_heightmap: np.ndarray, bottom: np.ndarray) -> np.ndarray:
+    """Baseline: Eq. 1 by one shifted np.maximum per footprint pixel (corner-indexed)."""
+    h, w = bottom.shape
+    rows, cols = box_heightmap.shape
+    out = np.full((rows - h + 1, cols - w + 1), -np.inf, np.float32)
+    for s, t in zip(*np.nonzero(np.isfinite(bottom))):
+        np.maximum(out, box_heightmap[s : s + out.shape[0], t : t + out.shape[1]] - bottom[s, t], out=out)
+    return out
+
+
+class _TimedSimulator(PackingSimulator):
+    """A simulator that records the wall time of every settle."""
+
+    settle_times: list[float]
+
+    def place(self, instance, position, quaternion):
+        start = time.perf_counter()
+        outcome = super().place(instance, position, quaternion)
+        self.settle_times.append(time.perf_counter() - start)
+        return outcome
+
+
+def _best_of(fn: Callable[[], object], repeats: int) -> float:
+    times = []
+    for _ in range(repeats):
+        start = time.perf_counter()
+        fn()
+        times.append(time.perf_counter() - start)
+    return min(times)
+
+
+def run_kernel_bench(config: PackingConfig, repeats: int = 5) -> str:
+    """Measure every kernel and return the table as Markdown."""
+    from packing_sim.object_sets import load_pool
+
+    pool = load_pool(config, names=list(BENCH_OBJECTS), progress=False)
+    models = {m.name: m for m in pool.models}
+    instances = [ObjectInstance(i, models[name], 1.0) for i, name in enumerate(BENCH_OBJECTS) if name in models]
+    rng = np.random.default_rng(0)
+    pile = [ObjectInstance(i, instances[i % len(instances)].model, float(rng.uniform(0.8, 1.2))) for i in range(30)]
+    pile = physics_ready(pile, config, progress=False)
+
+    rows: list[tuple[str, str]] = []
+    heightmap_times = [_best_of(lambda o=o: instance_heightmaps(o, config), repeats) for o in instances]
+    rows.append(("object heightmaps, all orientations (mean per object)", f"{1e3 * np.mean(heightmap_times):.1f} ms"))
+
+    simulator = _TimedSimulator(config.box, config.sim)
+    simulator.settle_times = []
+    try:
+        sequence, placement = make_method("bbox-hm", config)
+        maps, _ = case_heightmaps(pile, config)
+        plan = PackingPlan("bbox-hm", "bench", 0, len(pile))
+        result = run_episode(pile[:20], sequence, placement, simulator, config, plan, heightmaps=maps)
+        box_heightmap = result.box_heightmap
+        settles = list(simulator.settle_times)
+    finally:
+        simulator.close()
+
+    fast, slow = [], []
+    for o in instances:
+        oriented = instance_heightmaps(o, config)
+        fast.append(_best_of(lambda: [landing_height_map(box_heightmap, x.bottom) for x in oriented], repeats))
+        slow.append(_best_of(lambda: [landing_height_map_shift_loop(box_heightmap, x.bottom) for x in oriented], 1))
+        rows.append(
+            (
+                f"landing maps, {len(oriented)} orientations, {o.model.name}",
+                f"{1e3 * fast[-1]:.1f} ms (numpy loop {1e3 * slow[-1]:.0f} ms, x{slow[-1] / fast[-1]:.1f})",
+            )
+        )
+    rows.append(("landing maps, mean per object", f"{1e3 * np.mean(fast):.1f} ms (x{np.mean(slow) / np.mean(fast):.1f} vs loop)"))
+
+    heuristics = [
+        (f"HM decision at {config.heuristics.hm_resolution}x{config.heuristics.hm_resolution}",
+         HeightmapMinimization(config.box, config.heuristics)),
+        ("Stable HM decision", StableHeightmapMinimization(config.box, config.heuristics)),
+        ("PackIt decision", PackItPlacement(config.box)),
+    ]
+    oriented_sets = [instance_heightmaps(o, config) for o in instances]
+    for label, policy in heuristics:
+        times = [_best_of(lambda s=s: policy.choose(box_heightmap, s), repeats) for s in oriented_sets]
+        rows.append((f"{label} (mean per object, half-full box)", f"{1e3 * np.mean(times):.1f} ms"))
+    rows.append((f"settle one object in PyBullet (median of {len(settles)})", f"{1e3 * statistics.median(settles):.0f} ms"))
+
+    width = max(len(r[0]) for r in rows)
+    lines = [
+        f"Box {config.box.resolution}x{config.box.shape[1]} ({1e3 * config.box.pixel_size:.0f} mm/px), "
+        f"best of {repeats} runs",
+        "",
+        f"| {'kernel'.ljust(width)} | time |",
+        f"|{'-' * (width + 2)}|------|",
+    ]
+    lines += [f"| {name.ljust(width)} | {value} |" for name, value in rows]
+    return "\n".join(lines)

@@ -1,0 +1,1 @@
+"""Sequence and placement policies behind two small interfaces, freely combinable."""

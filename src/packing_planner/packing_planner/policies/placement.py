@@ -1,0 +1,160 @@
+"""Heuristic placement policies: random legal, HM, PackIt's heuristic and Stable HM."""
+from __future__ import annotations
+
+from typing import Sequence
+
+import numpy as np
+
+from packing_sim.config import BoxSpec
+
+from ..config import HeuristicConfig
+from ..landing import footprint_corner
+from ..object_heightmaps import OrientedHeightmaps
+from .base import PlacementChoice
+from .placement_search import hm_candidates, landing_maps, refine_coarse
+from .static_stability import is_statically_stable
+
+
+def hm_factor(box: BoxSpec, hm_resolution: int) -> int:
+    """Pooling factor from the box resolution to HM's own resolution."""
+    if hm_resolution >= box.resolution:
+        return 1
+    if box.resolution % hm_resolution:
+        raise ValueError(
+            f"heuristics.hm_resolution={hm_resolution} must divide the box resolution {box.resolution}"
+        )
+    return box.resolution // hm_resolution
+
+
+class RandomPlacement:
+    """A uniformly random legal (orientation, position) (the paper's Random baseline)."""
+
+    name = "random"
+
+    def __init__(self, box: BoxSpec, seed: int = 0) -> None:
+        self._box = box
+        self._rng = np.random.default_rng(seed)
+
+    def choose(
+        self, box_heightmap: np.ndarray, heightmaps: Sequence[OrientedHeightmaps]
+    ) -> PlacementChoice | None:
+        maps = [landing_maps(box_heightmap, oriented, self._box.height) for oriented in heightmaps]
+        counts = np.array([m.legal.sum() for m in maps], dtype=float)
+        if counts.sum() == 0:
+            return None
+        chosen = maps[self._rng.choice(len(maps), p=counts / counts.sum())]
+        rows, cols = np.nonzero(chosen.legal)
+        k = self._rng.integers(rows.size)
+        row, col = int(rows[k]), int(cols[k])
+        return PlacementChoice(chosen.heightmaps, row, col, float(chosen.landing[row, col]), 0.0)
+
+
+class HeightmapMinimization:
+    """HM (Wang & Hauser 2019): minimise the heightmap sum after placement, bottom-left tie-break.
+
+    Searches all orientations and positions at its own resolution
+    (`heuristics.hm_resolution`, conservative pooling), then places at full
+    resolution with the exact landing height.
+    """
+
+    name = "hm"
+
+    def __init__(self, box: BoxSpec, heuristics: HeuristicConfig) -> None:
+        self._box = box
+        self._heuristics = heuristics
+        self._factor = hm_factor(box, heuristics.hm_resolution)
+
+    def choose(
+        self, box_heightmap: np.ndarray, heightmaps: Sequence[OrientedHeightmaps]
+    ) -> PlacementChoice | None:
+        candidates, pooled = self._candidates(box_heightmap, heightmaps)
+        if candidates.score.size == 0:
+            return None
+        return self._refine(box_heightmap, heightmaps, pooled, candidates, 0)
+
+    def _candidates(self, box_heightmap, heightmaps):
+        return hm_candidates(
+            box_heightmap,
+            list(heightmaps),
+            self._factor,
+            self._box.height,
+            self._heuristics.hm_tie_break,
+            self._box.pixel_size,
+        )
+
+    def _refine(self, box_heightmap, heightmaps, pooled, candidates, k: int) -> PlacementChoice:
+        index = int(candidates.orientation[k])
+        row, col, z = refine_coarse(
+            box_heightmap,
+            heightmaps[index],
+            pooled[index][1],
+            int(candidates.row[k]),
+            int(candidates.col[k]),
+            self._factor,
+        )
+        return PlacementChoice(heightmaps[index], row, col, z, -float(candidates.score[k]))
+
+
+class StableHeightmapMinimization(HeightmapMinimization):
+    """Stable HM: HM restricted to statically stable placements.
+
+    Walks the HM ranking (at most `heuristics.stable_max_candidates`) and takes
+    the first placement whose centre of mass lies over its support polygon; when
+    none of them is stable it falls back to plain HM's choice.
+    """
+
+    name = "stable-hm"
+
+    def choose(
+        self, box_heightmap: np.ndarray, heightmaps: Sequence[OrientedHeightmaps]
+    ) -> PlacementChoice | None:
+        candidates, pooled = self._candidates(box_heightmap, heightmaps)
+        if candidates.score.size == 0:
+            return None
+        h = self._heuristics
+        for k in range(min(h.stable_max_candidates, candidates.score.size)):
+            choice = self._refine(box_heightmap, heightmaps, pooled, candidates, k)
+            corner = footprint_corner(choice.row, choice.col, choice.heightmaps.bottom.shape)
+            if is_statically_stable(
+                box_heightmap,
+                choice.heightmaps,
+                corner,
+                choice.z,
+                self._box.pixel_size,
+                h.stable_contact_tolerance,
+                h.stable_min_support,
+            ):
+                return choice
+        return self._refine(box_heightmap, heightmaps, pooled, candidates, 0)
+
+
+class PackItPlacement:
+    """PackIt's heuristic: orientation by dimension order, then bottom-left-back fill.
+
+    Orientations are tried flattest first (smallest height), longest side along
+    x next; the first one with a legal position wins, at its lowest landing
+    height, then smallest x (back), then smallest y (left).
+    """
+
+    name = "packit"
+
+    def __init__(self, box: BoxSpec) -> None:
+        self._box = box
+
+    def choose(
+        self, box_heightmap: np.ndarray, heightmaps: Sequence[OrientedHeightmaps]
+    ) -> PlacementChoice | None:
+        def dimension_order(oriented: OrientedHeightmaps) -> tuple:
+            h, w = oriented.bottom.shape
+            return (round(oriented.height, 4), -h, -w, oriented.orientation.index)
+
+        for oriented in sorted(heightmaps, key=dimension_order):
+            maps = landing_maps(box_heightmap, oriented, self._box.height)
+            if not maps.legal.any():
+                continue
+            rows, cols = np.nonzero(maps.legal)
+            z = maps.landing[rows, cols]
+            best = np.lexsort((cols, rows, np.round(z, 4)))[0]
+            row, col = int(rows[best]), int(cols[best])
+            return PlacementChoice(oriented, row, col, float(z[best]), -float(z[best]))
+        return None

@@ -1,0 +1,144 @@
+"""Shared search machinery of the heuristic placement policies.
+
+Landing heights come from `landing.landing_height_map` (the paper's Eq. 1).
+Coarse searches (HM at its own resolution) use max-pooled box heightmaps and
+min-/max-pooled object heightmaps, which makes every coarse landing height an
+upper bound of the exact one: a coarse-legal placement is legal at full
+resolution, and its exact height is then computed locally.
+"""
+from __future__ import annotations
+
+from dataclasses import dataclass
+
+import cv2
+import numpy as np
+
+from ..box_heightmap import downsample_max
+from ..landing import landing_height_map, legal_mask
+from ..object_heightmaps import OrientedHeightmaps
+
+
+@dataclass(frozen=True)
+class LandingMaps:
+    """Landing heights and legality of one orientation over the whole box."""
+
+    heightmaps: OrientedHeightmaps
+    landing: np.ndarray  # box-shaped, NaN outside the walls
+    legal: np.ndarray  # bool, box-shaped
+
+
+def landing_maps(box_heightmap: np.ndarray, heightmaps: OrientedHeightmaps, box_height: float) -> LandingMaps:
+    """Full-resolution landing heights and the legality mask of one orientation."""
+    landing = landing_height_map(box_heightmap, heightmaps.bottom)
+    return LandingMaps(heightmaps, landing, legal_mask(landing, heightmaps.height, box_height))
+
+
+def local_landing_height(box_heightmap: np.ndarray, bottom: np.ndarray, corner: tuple[int, int]) -> float:
+    """Exact landing height of one footprint whose pixel (0, 0) lies on box pixel `corner`."""
+    i, j = corner
+    h, w = bottom.shape
+    patch = box_heightmap[i : i + h, j : j + w]
+    if patch.shape != bottom.shape:
+        raise ValueError(f"footprint at corner {corner} leaves the heightmap")
+    return float(np.max(patch - bottom))
+
+
+def pool_object_heightmaps(heightmaps: OrientedHeightmaps, factor: int) -> tuple[np.ndarray, np.ndarray]:
+    """(top, bottom) at 1/factor resolution: top max-pooled, bottom min-pooled (conservative)."""
+    h, w = heightmaps.bottom.shape
+    rows, cols = -(-h // factor), -(-w // factor)
+    top = np.zeros((rows * factor, cols * factor), np.float32)
+    bottom = np.full((rows * factor, cols * factor), np.inf, np.float32)
+    top[:h, :w] = heightmaps.top
+    bottom[:h, :w] = heightmaps.bottom
+    top = top.reshape(rows, factor, cols, factor).max(axis=(1, 3))
+    bottom = bottom.reshape(rows, factor, cols, factor).min(axis=(1, 3))
+    return top, bottom
+
+
+def footprint_sums(box_heightmap: np.ndarray, footprint: np.ndarray) -> np.ndarray:
+    """Centre-indexed sum of box heights under the footprint (NaN where it leaves the box)."""
+    h, w = footprint.shape
+    rows, cols = box_heightmap.shape
+    out = np.full(box_heightmap.shape, np.nan, np.float32)
+    if h > rows or w > cols:
+        return out
+    sums = cv2.filter2D(
+        box_heightmap.astype(np.float32),
+        cv2.CV_32F,
+        footprint.astype(np.float32),
+        anchor=(0, 0),
+        borderType=cv2.BORDER_CONSTANT,
+    )
+    out[h // 2 : h // 2 + rows - h + 1, w // 2 : w // 2 + cols - w + 1] = sums[: rows - h + 1, : cols - w + 1]
+    return out
+
+
+@dataclass(frozen=True)
+class CoarseCandidates:
+    """Every coarse-legal (orientation, position) with its HM score, best first."""
+
+    orientation: np.ndarray  # index into the heightmaps list
+    row: np.ndarray  # coarse centre pixel
+    col: np.ndarray
+    z: np.ndarray  # coarse (upper-bound) landing height
+    score: np.ndarray  # heightmap sum after placement (+ tie-break), lower is better
+
+
+def hm_candidates(
+    box_heightmap: np.ndarray,
+    heightmaps: list[OrientedHeightmaps] | tuple[OrientedHeightmaps, ...],
+    factor: int,
+    box_height: float,
+    tie_break: float,
+    pixel_size: float,
+) -> tuple[CoarseCandidates, list[tuple[np.ndarray, np.ndarray]]]:
+    """HM scores (Wang & Hauser 2019) of all coarse-legal placements, sorted ascending.
+
+    The score is the sum of the coarse heightmap after placement (metres summed
+    over coarse pixels) plus `tie_break * (x + y)` with x, y the placement's
+    centre in metres, which prefers the bottom-left corner among equal sums.
+    Also returns the pooled (top, bottom) of every orientation.
+    """
+    coarse_box = downsample_max(box_heightmap, factor) if factor > 1 else box_heightmap
+    coarse_px = pixel_size * factor
+    rows, cols = coarse_box.shape
+    grid_x = (np.arange(rows)[:, None] + 0.5) * coarse_px
+    grid_y = (np.arange(cols)[None, :] + 0.5) * coarse_px
+    bias = tie_break * (grid_x + grid_y)
+    base = float(coarse_box.sum())
+    pooled, parts = [], []
+    for index, oriented in enumerate(heightmaps):
+        top, bottom = pool_object_heightmaps(oriented, factor) if factor > 1 else (oriented.top, oriented.bottom)
+        pooled.append((top, bottom))
+        landing = landing_height_map(coarse_box, bottom)
+        legal = legal_mask(landing, oriented.height, box_height)
+        if not legal.any():
+            continue
+        footprint = np.isfinite(bottom)
+        covered = footprint_sums(coarse_box, footprint)
+        score = base + footprint.sum() * landing + float(top[footprint].sum()) - covered + bias
+        r, c = np.nonzero(legal)
+        parts.append((np.full(r.size, index), r, c, landing[r, c], score[r, c]))
+    if not parts:
+        empty = np.zeros(0, np.int64)
+        return CoarseCandidates(empty, empty, empty, empty.astype(float), empty.astype(float)), pooled
+    orientation, row, col, z, score = (np.concatenate(x) for x in zip(*parts))
+    order = np.lexsort((col, row, orientation, score))
+    return CoarseCandidates(orientation[order], row[order], col[order], z[order], score[order]), pooled
+
+
+def refine_coarse(
+    box_heightmap: np.ndarray,
+    oriented: OrientedHeightmaps,
+    pooled_bottom: np.ndarray,
+    coarse_row: int,
+    coarse_col: int,
+    factor: int,
+) -> tuple[int, int, float]:
+    """Full-resolution centre pixel and exact landing height of a coarse placement."""
+    hc, wc = pooled_bottom.shape
+    corner = ((coarse_row - hc // 2) * factor, (coarse_col - wc // 2) * factor)
+    z = local_landing_height(box_heightmap, oriented.bottom, corner)
+    h, w = oriented.bottom.shape
+    return corner[0] + h // 2, corner[1] + w // 2, max(z, 0.0)

@@ -1,0 +1,51 @@
+"""The YAML config mirrors the dataclass defaults, and bad files fail clearly."""
+import math
+
+import pytest
+
+from packing_planner.config import ConfigError, PackingConfig, config_from_dict, load_config
+from conftest import ROOT
+
+
+def test_shipped_yaml_equals_builtin_defaults():
+    assert load_config(ROOT / "config" / "packing.yaml") == PackingConfig()
+
+
+def test_defaults_are_the_papers():
+    config = PackingConfig()
+    assert (config.box.length, config.box.width, config.box.height) == (0.40, 0.40, 0.30)
+    assert config.box.resolution == 200 and config.box.pixel_size == pytest.approx(0.002)
+    assert (config.objective.alpha, config.objective.beta, config.objective.gamma) == (0.75, 0.25, 0.25)
+    assert config.sim.position_tolerance == 0.02 and config.sim.angle_tolerance == pytest.approx(math.pi / 6)
+    assert config.top_k == 20 and config.cases.items == 50
+
+
+def test_override_one_field_keeps_the_rest():
+    config = config_from_dict({"box": {"resolution": 100}, "orientations": {"yaw_interval": math.pi / 4}})
+    assert config.box.resolution == 100 and config.box.pixel_size == pytest.approx(0.004)
+    assert config.box.height == 0.30
+    assert config.orientations.yaw_interval == pytest.approx(math.pi / 4)
+
+
+@pytest.mark.parametrize(
+    "values, message",
+    [
+        ({"box": {"lenght": 0.4}}, "unknown key"),
+        ({"box": {"resolution": "high"}}, "must be a number"),
+        ({"orientations": {"yaw_interval": 1.0}}, r"must divide 2\*pi"),
+        ({"box": {"height": -1.0}}, "positive"),
+        ({"box": 3}, "must be a mapping"),
+    ],
+)
+def test_bad_values_name_the_problem(values, message):
+    with pytest.raises(ConfigError, match=message):
+        config_from_dict(values)
+
+
+def test_unreadable_and_invalid_files(tmp_path):
+    with pytest.raises(ConfigError, match="cannot read"):
+        load_config(tmp_path / "missing.yaml")
+    bad = tmp_path / "bad.yaml"
+    bad.write_text("box: [unclosed\n")
+    with pytest.raises(ConfigError, match="not valid YAML"):
+        load_config(bad)

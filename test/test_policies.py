@@ -1,0 +1,184 @@
+"""Heuristic placement and sequence policies on scenes whose answers are known."""
+import numpy as np
+import pytest
+
+from packing_planner.config import HeuristicConfig, OrientationConfig, PackingConfig
+from packing_planner.box_heightmap import place_on_heightmap
+from packing_planner.landing import footprint_corner, landing_height_map
+from packing_planner.methods import METHODS, UnknownMethodError, make_method, method_parts
+from packing_planner.object_heightmaps import OrientedHeightmaps
+from packing_planner.orientations import orientation_set
+from packing_planner.policies.base import PackingState
+from packing_planner.policies.placement import (
+    HeightmapMinimization,
+    PackItPlacement,
+    RandomPlacement,
+    StableHeightmapMinimization,
+)
+from packing_planner.policies.placement_search import hm_candidates, local_landing_height, refine_coarse
+from packing_planner.policies.sequence import BoundingBoxSequence, VolumeSequence
+from packing_planner.policies.static_stability import is_statically_stable, support_margin
+from packing_sim.config import BoxSpec
+
+BOX = BoxSpec()
+PX = BOX.pixel_size
+ORIENTATIONS = orientation_set(OrientationConfig())
+
+
+def cuboid(rows: int, cols: int, height: float, index: int = 0) -> OrientedHeightmaps:
+    """Heightmaps of an axis-aligned cuboid of rows x cols pixels."""
+    return OrientedHeightmaps(
+        orientation=ORIENTATIONS[index],
+        top=np.full((rows, cols), height, np.float32),
+        bottom=np.zeros((rows, cols), np.float32),
+        origin_offset=np.array([rows * PX / 2, cols * PX / 2, 0.0]),
+        com_offset=np.array([rows * PX / 2, cols * PX / 2, height / 2]),
+    )
+
+
+def empty_box() -> np.ndarray:
+    return np.zeros(BOX.shape, np.float32)
+
+
+@pytest.mark.parametrize("resolution", [50, 100, 200])
+def test_hm_puts_a_cuboid_into_the_bottom_left_corner_of_an_empty_box(resolution):
+    policy = HeightmapMinimization(BOX, HeuristicConfig(hm_resolution=resolution))
+    choice = policy.choose(empty_box(), [cuboid(40, 24, 0.05)])
+    assert choice is not None
+    assert footprint_corner(choice.row, choice.col, (40, 24)) == (0, 0)
+    assert choice.z == 0.0
+
+
+def test_hm_never_leaves_hidden_space_under_a_cuboid_on_a_step():
+    box = empty_box()
+    box[:, :100] = 0.05  # left half raised
+    policy = HeightmapMinimization(BOX, HeuristicConfig(hm_resolution=100))
+    oriented = cuboid(30, 30, 0.04)
+    choice = policy.choose(box, [oriented])
+    after = place_on_heightmap(box, oriented, choice.row, choice.col, choice.z)
+    added_volume = (after.sum() - box.sum()) * PX**2
+    assert added_volume == pytest.approx(30 * 30 * PX**2 * 0.04, rel=1e-4)
+
+
+def test_hm_prefers_the_orientation_that_fills_a_slot():
+    box = np.full(BOX.shape, 0.10, np.float32)
+    box[:20, :] = 0.0  # a 4 cm wide trench along y at x = 0
+    long_side_along_x = cuboid(60, 20, 0.10, index=0)
+    long_side_along_y = cuboid(20, 60, 0.10, index=1)
+    choice = HeightmapMinimization(BOX, HeuristicConfig(hm_resolution=200)).choose(
+        box, [long_side_along_x, long_side_along_y]
+    )
+    assert choice.heightmaps is long_side_along_y
+    assert choice.z == 0.0
+
+
+def test_no_legal_placement_when_the_object_is_taller_than_the_free_height():
+    box = np.full(BOX.shape, 0.25, np.float32)
+    tall = cuboid(20, 20, 0.06)
+    for policy in (
+        HeightmapMinimization(BOX, HeuristicConfig()),
+        StableHeightmapMinimization(BOX, HeuristicConfig()),
+        PackItPlacement(BOX),
+        RandomPlacement(BOX, seed=1),
+    ):
+        assert policy.choose(box, [tall]) is None
+
+
+def test_random_placements_are_always_legal():
+    rng = np.random.default_rng(3)
+    box = rng.uniform(0, 0.2, BOX.shape).astype(np.float32)
+    oriented = cuboid(25, 35, 0.08)
+    policy = RandomPlacement(BOX, seed=7)
+    for _ in range(20):
+        choice = policy.choose(box, [oriented])
+        corner = footprint_corner(choice.row, choice.col, oriented.bottom.shape)
+        assert min(corner) >= 0 and corner[0] + 25 <= BOX.shape[0] and corner[1] + 35 <= BOX.shape[1]
+        assert choice.z == pytest.approx(local_landing_height(box, oriented.bottom, corner))
+        assert choice.z + oriented.height <= BOX.height + 1e-9
+
+
+def test_coarse_hm_landing_bounds_the_exact_one_from_above():
+    rng = np.random.default_rng(0)
+    box = rng.uniform(0, 0.1, BOX.shape).astype(np.float32)
+    bottom = np.floor(rng.uniform(0, 0.02, (23, 17)) / 0.001).astype(np.float32) * 0.001
+    bottom[0, :5] = np.inf
+    oriented = OrientedHeightmaps(
+        ORIENTATIONS[0], np.where(np.isfinite(bottom), 0.03, 0).astype(np.float32), bottom,
+        np.zeros(3), np.zeros(3),
+    )
+    candidates, pooled = hm_candidates(box, [oriented], 4, BOX.height, 0.01, PX)
+    assert candidates.score.size > 0
+    assert np.all(np.diff(candidates.score) >= 0)
+    for k in range(0, candidates.score.size, 97):
+        row, col, z = refine_coarse(box, oriented, pooled[0][1], candidates.row[k], candidates.col[k], 4)
+        assert z <= candidates.z[k] + 1e-6
+        assert z == pytest.approx(float(landing_height_map(box, bottom)[row, col]), abs=1e-6)
+
+
+def test_support_polygon_test_on_a_pillar():
+    box = empty_box()
+    box[90:110, 90:110] = 0.10  # a 4 x 4 cm pillar
+    plate = cuboid(40, 40, 0.01)
+    centred = (80, 80)  # plate centre over the pillar centre
+    off = (55, 55)  # plate centre (75, 75): outside the pillar's top
+    assert is_statically_stable(box, plate, centred, 0.10, PX, 0.003, 3)
+    assert not is_statically_stable(box, plate, off, 0.10, PX, 0.003, 3)
+    assert support_margin(box, plate, centred, 0.10, PX, 0.003, 3) == pytest.approx(0.019, abs=0.002)
+
+
+def t_shaped_plate() -> OrientedHeightmaps:
+    """A 20 x 8 cm plate, 1 cm thick, 5 cm above the ground on a 2 cm leg at its x=0 end."""
+    top = np.full((100, 40), 0.06, np.float32)
+    bottom = np.full((100, 40), 0.05, np.float32)
+    bottom[:10] = 0.0
+    com_row = (40 * 50 + 20 * 5) / 60  # plate (mass 40) and leg (mass 20)
+    return OrientedHeightmaps(
+        ORIENTATIONS[0], top, bottom, np.array([0.1, 0.04, 0.0]), np.array([com_row * PX, 0.04, 0.04])
+    )
+
+
+def test_stable_hm_falls_back_to_hm_when_nothing_is_stable():
+    plate = t_shaped_plate()
+    hm = HeightmapMinimization(BOX, HeuristicConfig(hm_resolution=200)).choose(empty_box(), [plate])
+    stable = StableHeightmapMinimization(BOX, HeuristicConfig(hm_resolution=200)).choose(empty_box(), [plate])
+    corner = footprint_corner(hm.row, hm.col, (100, 40))
+    assert not is_statically_stable(empty_box(), plate, corner, hm.z, PX, 0.003, 3)  # it tips over its leg
+    assert (stable.row, stable.col, stable.z) == (hm.row, hm.col, hm.z)
+
+
+def test_stable_hm_rests_the_plate_on_a_block():
+    box = empty_box()
+    box[150:, 150:] = 0.05  # a block to rest the plate's far end on
+    plate = t_shaped_plate()
+    stable = StableHeightmapMinimization(BOX, HeuristicConfig(hm_resolution=200)).choose(box, [plate])
+    corner = footprint_corner(stable.row, stable.col, (100, 40))
+    assert stable.z == pytest.approx(0.0)
+    assert is_statically_stable(box, plate, corner, stable.z, PX, 0.003, 3)
+    assert corner[0] + 99 >= 150 and corner[1] + 39 >= 150  # the plate reaches over the block
+
+
+def test_packit_lays_a_box_flat_with_its_long_side_along_x_at_the_corner():
+    standing = cuboid(20, 10, 0.30, index=0)
+    flat_y = cuboid(10, 30, 0.20, index=1)
+    flat_x = cuboid(30, 20, 0.10, index=2)
+    choice = PackItPlacement(BOX).choose(empty_box(), [standing, flat_y, flat_x])
+    assert choice.heightmaps is flat_x
+    assert footprint_corner(choice.row, choice.col, (30, 20)) == (0, 0)
+
+
+def test_sequences_order_by_volume_and_bounding_box(tiny_instances):
+    state = PackingState(empty_box(), tiny_instances, 0.0)
+    by_bbox = [o.instance_id for o in BoundingBoxSequence().rank(state)]
+    by_volume = [o.instance_id for o in VolumeSequence().rank(state)]
+    assert by_bbox == sorted(by_bbox, key=lambda i: -tiny_instances[i].bbox_volume)
+    assert by_volume == sorted(by_volume, key=lambda i: -tiny_instances[i].volume)
+
+
+def test_method_names():
+    assert METHODS["bbox-hm"] == ("bbox", "hm")
+    assert method_parts("volume+stable-hm") == ("volume", "stable-hm")
+    sequence, placement = make_method("packit", PackingConfig())
+    assert (sequence.name, placement.name) == ("volume", "packit")
+    for bad in ("bbox-pp", "bbox+teleport", ""):
+        with pytest.raises(UnknownMethodError, match="unknown method"):
+            method_parts(bad)
