@@ -3,7 +3,7 @@ import math
 
 import pytest
 
-from packing_planner.config import ConfigError, PackingConfig, config_from_dict, load_config
+from packing_sim.config import ConfigError, PackingConfig, config_from_dict, load_config
 from conftest import ROOT
 
 

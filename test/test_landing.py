@@ -1,4 +1,5 @@
 """Tests of landing heights (Eq. 1), legality, placement poses and box heightmap updates."""
+
 import math
 
 import numpy as np
@@ -10,8 +11,13 @@ from hypothesis import strategies as st
 from hypothesis.extra.numpy import arrays
 from scipy.spatial.transform import Rotation
 
-from packing_planner.box_heightmap import HeightmapError, downsample_max, place_on_heightmap, validate_heightmap
-from packing_planner.config import OrientationConfig
+from packing_planner.box_heightmap import (
+    HeightmapError,
+    downsample_max,
+    place_on_heightmap,
+    validate_heightmap,
+)
+from packing_sim.config import OrientationConfig
 from packing_planner.landing import footprint_corner, landing_height_map, legal_mask, placement_pose
 from packing_planner.object_heightmaps import oriented_heightmaps
 from packing_planner.orientations import orientation_set
@@ -32,23 +38,34 @@ def reference_landing(box_heightmap: np.ndarray, bottom: np.ndarray) -> np.ndarr
     for row in range(rows):
         for col in range(cols):
             corner_row, corner_col = row - foot_rows // 2, col - foot_cols // 2
-            if corner_row < 0 or corner_col < 0 or corner_row + foot_rows > rows or corner_col + foot_cols > cols:
+            if (
+                corner_row < 0
+                or corner_col < 0
+                or corner_row + foot_rows > rows
+                or corner_col + foot_cols > cols
+            ):
                 continue
-            window = box_heightmap[corner_row : corner_row + foot_rows, corner_col : corner_col + foot_cols]
+            window = box_heightmap[
+                corner_row : corner_row + foot_rows, corner_col : corner_col + foot_cols
+            ]
             landing[row, col] = np.max(window[footprint] - bottom[footprint])
     return landing
 
 
 def _shifted_reference(box_heightmap: np.ndarray, bottom: np.ndarray) -> np.ndarray:
-    """Same as reference_landing, looping over footprint pixels instead of positions (for big maps)."""
+    """Same as reference_landing, looping over footprint pixels, not positions (for big maps)."""
     rows, cols = box_heightmap.shape
     foot_rows, foot_cols = bottom.shape
     valid_rows, valid_cols = rows - foot_rows + 1, cols - foot_cols + 1
     inside = np.full((valid_rows, valid_cols), -np.inf, dtype=np.float32)
     for s, t in zip(*np.nonzero(np.isfinite(bottom))):
-        np.maximum(inside, box_heightmap[s : s + valid_rows, t : t + valid_cols] - bottom[s, t], out=inside)
+        np.maximum(
+            inside, box_heightmap[s : s + valid_rows, t : t + valid_cols] - bottom[s, t], out=inside
+        )
     landing = np.full((rows, cols), np.nan, dtype=np.float32)
-    landing[foot_rows // 2 : foot_rows // 2 + valid_rows, foot_cols // 2 : foot_cols // 2 + valid_cols] = inside
+    landing[
+        foot_rows // 2 : foot_rows // 2 + valid_rows, foot_cols // 2 : foot_cols // 2 + valid_cols
+    ] = inside
     return landing
 
 
@@ -57,7 +74,9 @@ def scenes(draw):
     rows, cols = draw(st.integers(1, 14)), draw(st.integers(1, 14))
     foot_rows, foot_cols = draw(st.integers(1, 7)), draw(st.integers(1, 7))
     box_heightmap = draw(
-        arrays(np.float32, (rows, cols), elements=st.floats(0.0, 0.25, width=32, allow_subnormal=False))
+        arrays(
+            np.float32, (rows, cols), elements=st.floats(0.0, 0.25, width=32, allow_subnormal=False)
+        )
     )
     levels = draw(arrays(np.int64, (foot_rows, foot_cols), elements=st.integers(0, 40)))
     holes = draw(arrays(np.bool_, (foot_rows, foot_cols)))
@@ -68,7 +87,7 @@ def scenes(draw):
     return box_heightmap, bottom
 
 
-@settings(max_examples=150, deadline=None)
+@settings(max_examples=150, deadline=None, derandomize=True)
 @given(scenes())
 def test_landing_equals_eq1_exactly_on_random_scenes(scene):
     box_heightmap, bottom = scene
@@ -79,7 +98,9 @@ def test_landing_equals_eq1_exactly_on_random_scenes(scene):
 
 
 def _cuboid_heightmaps(extents=(0.10, 0.06, 0.04)):
-    return oriented_heightmaps(trimesh.creation.box(extents=extents), ORIENTATIONS[:1], PIXEL, QUANTUM, np.zeros(3))[0]
+    return oriented_heightmaps(
+        trimesh.creation.box(extents=extents), ORIENTATIONS[:1], PIXEL, QUANTUM, np.zeros(3)
+    )[0]
 
 
 def test_cuboid_on_an_empty_floor_lands_at_zero_inside_a_nan_ring():
@@ -116,8 +137,14 @@ def test_a_far_spike_does_not_lift_the_object():
 def test_upside_down_step_straddling_a_ledge():
     step = trimesh.util.concatenate(
         [
-            trimesh.creation.box((0.04, 0.02, 0.0195), trimesh.transformations.translation_matrix((0.02, 0.01, 0.00975))),
-            trimesh.creation.box((0.0195, 0.02, 0.0205), trimesh.transformations.translation_matrix((0.00975, 0.01, 0.02975))),
+            trimesh.creation.box(
+                (0.04, 0.02, 0.0195),
+                trimesh.transformations.translation_matrix((0.02, 0.01, 0.00975)),
+            ),
+            trimesh.creation.box(
+                (0.0195, 0.02, 0.0205),
+                trimesh.transformations.translation_matrix((0.00975, 0.01, 0.02975)),
+            ),
         ]
     )
     half_roll = next(o for o in ORIENTATIONS if np.allclose(o.rotation, np.diag([1.0, -1.0, -1.0])))
@@ -129,7 +156,9 @@ def test_upside_down_step_straddling_a_ledge():
     landing = landing_height_map(box_heightmap, heightmaps.bottom)
     # centre (row, col) puts the footprint on rows row-10 .. row+9 and columns col-5 .. col+4
     assert landing[10, 10] == 0.0  # all on the floor
-    assert landing[40, 10] == np.float32(0.025) - np.float32(0.020)  # only the overhang over the shelf
+    assert landing[40, 10] == np.float32(0.025) - np.float32(
+        0.020
+    )  # only the overhang over the shelf
     assert landing[50, 10] == np.float32(0.025)  # the block's rows on the shelf
     assert landing[10, 25] == 0.0 and landing[10, 26] == np.float32(0.03)  # touching the ledge
     np.testing.assert_array_equal(landing, reference_landing(box_heightmap, heightmaps.bottom))
@@ -147,12 +176,17 @@ def test_bowl_in_a_corner_matches_the_reference_exactly():
         assert len(np.unique(heightmaps.bottom[heightmaps.footprint])) > 10
         landing = landing_height_map(box_heightmap, heightmaps.bottom)
         np.testing.assert_array_equal(landing, _shifted_reference(box_heightmap, heightmaps.bottom))
-        # position by position near the corner block (footprints inside the crop read the same pixels)
+        # position by position near the corner block (footprints inside the crop read the same
+        # pixels as in the full map)
         crop_rows, crop_cols = heightmaps.bottom.shape[0] + 12, heightmaps.bottom.shape[1] + 12
-        corner_reference = reference_landing(box_heightmap[:crop_rows, :crop_cols], heightmaps.bottom)
+        corner_reference = reference_landing(
+            box_heightmap[:crop_rows, :crop_cols], heightmaps.bottom
+        )
         inside = np.isfinite(corner_reference)
         assert inside.sum() == 13 * 13
-        np.testing.assert_array_equal(landing[:crop_rows, :crop_cols][inside], corner_reference[inside])
+        np.testing.assert_array_equal(
+            landing[:crop_rows, :crop_cols][inside], corner_reference[inside]
+        )
         assert len(np.unique(corner_reference[inside])) > 5
 
 
@@ -201,8 +235,14 @@ def test_placement_pose_round_trip_puts_the_mesh_where_planned():
 def test_place_on_heightmap_matches_a_hand_computation():
     step = trimesh.util.concatenate(
         [
-            trimesh.creation.box((0.008, 0.004, 0.0195), trimesh.transformations.translation_matrix((0.004, 0.002, 0.00975))),
-            trimesh.creation.box((0.0035, 0.004, 0.0205), trimesh.transformations.translation_matrix((0.00175, 0.002, 0.02975))),
+            trimesh.creation.box(
+                (0.008, 0.004, 0.0195),
+                trimesh.transformations.translation_matrix((0.004, 0.002, 0.00975)),
+            ),
+            trimesh.creation.box(
+                (0.0035, 0.004, 0.0205),
+                trimesh.transformations.translation_matrix((0.00175, 0.002, 0.02975)),
+            ),
         ]
     )
     heightmaps = oriented_heightmaps(step, ORIENTATIONS[:1], PIXEL, QUANTUM, np.zeros(3))[0]
@@ -226,7 +266,9 @@ def test_place_on_heightmap_keeps_pixels_outside_the_footprint():
     assert not sphere.footprint.all()
     updated = place_on_heightmap(np.zeros((16, 16), np.float32), sphere, 8, 8, 0.1)
     corner_row, corner_col = footprint_corner(8, 8, sphere.top.shape)
-    window = updated[corner_row : corner_row + sphere.top.shape[0], corner_col : corner_col + sphere.top.shape[1]]
+    window = updated[
+        corner_row : corner_row + sphere.top.shape[0], corner_col : corner_col + sphere.top.shape[1]
+    ]
     assert np.all(window[~sphere.footprint] == 0.0)
     assert np.allclose(window[sphere.footprint], 0.1 + sphere.top[sphere.footprint])
     assert np.count_nonzero(updated) == sphere.footprint.sum()

@@ -1,4 +1,5 @@
-"""Tests of compactness, pyramidality, stability rate and the objective, on scenes computed by hand."""
+"""Tests of compactness, pyramidality, stability rate and the objective on hand-computed scenes."""
+
 import math
 
 import numpy as np
@@ -6,7 +7,7 @@ import pytest
 import trimesh
 
 from packing_planner.box_heightmap import downsample_max, place_on_heightmap
-from packing_planner.config import ObjectiveWeights, OrientationConfig
+from packing_sim.config import ObjectiveWeights, OrientationConfig
 from packing_planner.landing import landing_height_map
 from packing_planner.metrics import compactness, objective, pyramidality, stability_rate
 from packing_planner.object_heightmaps import oriented_heightmaps
@@ -18,7 +19,7 @@ IDENTITY = orientation_set(OrientationConfig(math.pi / 2, math.pi / 2))[:1]
 
 
 def _place_cuboid(box_heightmap, extents, corner):
-    """Drop an axis-aligned cuboid with its footprint corner at box pixel `corner`; returns the new map."""
+    """Drop an axis-aligned cuboid with its footprint corner on box pixel `corner`; new map."""
     heightmaps = oriented_heightmaps(
         trimesh.creation.box(extents=extents), IDENTITY, BOX.pixel_size, 0.001, np.zeros(3)
     )[0]
@@ -44,12 +45,14 @@ def test_a_layer_covering_the_floor_is_perfectly_compact_and_pyramidal():
 def test_one_small_cuboid_on_the_floor():
     heightmap = _place_cuboid(np.zeros(BOX.shape, np.float32), (0.10, 0.06, 0.04), (20, 30))
     volume = 0.10 * 0.06 * 0.04
-    assert compactness(volume, heightmap, BOX) == pytest.approx(volume / (0.16 * 0.04), rel=1e-6)  # 0.0375
+    assert compactness(volume, heightmap, BOX) == pytest.approx(
+        volume / (0.16 * 0.04), rel=1e-6
+    )  # 0.0375
     assert pyramidality(volume, heightmap, BOX) == pytest.approx(1.0, rel=1e-6)
 
 
 def test_two_stacked_offset_cuboids():
-    # A: 20 x 20 x 10 cm in the corner; B: 10 x 10 x 5 cm resting on A and overhanging it by 5 cm in x
+    # A: 20 x 20 x 10 cm in the corner; B: 10 x 10 x 5 cm resting on A, overhanging it by 5 cm in x
     heightmap = _place_cuboid(np.zeros(BOX.shape, np.float32), (0.20, 0.20, 0.10), (0, 0))
     heightmap = _place_cuboid(heightmap, (0.10, 0.10, 0.05), (75, 0))
     assert heightmap.max() == pytest.approx(0.15, abs=1e-6)
@@ -60,7 +63,9 @@ def test_two_stacked_offset_cuboids():
     projected = 0.20 * 0.20 * 0.10 - 0.05 * 0.10 * 0.10 + 0.10 * 0.10 * 0.15
     assert projected == pytest.approx(0.005)
     assert float(heightmap.sum()) * BOX.pixel_size**2 == pytest.approx(projected, rel=1e-5)
-    assert compactness(volume, heightmap, BOX) == pytest.approx(0.0045 / (0.16 * 0.15), rel=1e-5)  # 0.1875
+    assert compactness(volume, heightmap, BOX) == pytest.approx(
+        0.0045 / (0.16 * 0.15), rel=1e-5
+    )  # 0.1875
     assert pyramidality(volume, heightmap, BOX) == pytest.approx(0.0045 / 0.005, rel=1e-5)  # 0.9
 
 

@@ -1,10 +1,11 @@
 """Tests of the discrete placement orientation set."""
+
 import math
 
 import numpy as np
 from scipy.spatial.transform import Rotation
 
-from packing_planner.config import OrientationConfig
+from packing_sim.config import OrientationConfig
 from packing_planner.orientations import euler_to_matrix, matrix_to_quaternion, orientation_set
 
 
@@ -49,7 +50,9 @@ def test_quaternion_is_xyzw_of_the_same_rotation_with_nonnegative_w():
         quaternion = np.asarray(orientation.quaternion)
         assert quaternion[3] >= 0
         assert np.isclose(np.linalg.norm(quaternion), 1.0)
-        assert np.allclose(Rotation.from_quat(quaternion).as_matrix(), orientation.rotation, atol=1e-9)
+        assert np.allclose(
+            Rotation.from_quat(quaternion).as_matrix(), orientation.rotation, atol=1e-9
+        )
 
 
 def test_quaternion_of_a_half_turn_about_z():
@@ -77,4 +80,3 @@ def test_finer_grid_is_deduplicated_and_contains_the_coarse_one():
     assert differences.min() > 1e-6
     for orientation in coarse:
         assert np.abs(stacked - orientation.rotation).max(axis=(1, 2)).min() < 1e-9
-

@@ -2,7 +2,7 @@
 import numpy as np
 import pytest
 
-from packing_planner.config import HeuristicConfig, OrientationConfig, PackingConfig
+from packing_sim.config import HeuristicConfig, OrientationConfig, PackingConfig
 from packing_planner.box_heightmap import place_on_heightmap
 from packing_planner.landing import footprint_corner, landing_height_map
 from packing_planner.methods import METHODS, UnknownMethodError, make_method, method_parts

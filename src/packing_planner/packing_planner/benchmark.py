@@ -21,8 +21,8 @@ from packing_sim.object_model import ObjectInstance, ObjectModel
 from packing_sim.simulator import PackingSimulator
 
 from .cases import prepare_case
-from .config import PackingConfig, config_to_dict
-from .episode import case_heightmaps, run_episode
+from packing_sim.config import PackingConfig, config_to_dict
+from .episode import PolicyPlacer, case_heightmaps, run_episode
 from .methods import make_method, method_parts
 from packing_msgs_py.plan import PackingPlan
 
@@ -46,17 +46,18 @@ def _run_case(
     heightmaps, heightmap_time = case_heightmaps(case, config)
     rows = []
     for method in methods:
-        sequence, placement = make_method(method, config, seed=case_seed)
+        sequence, policy = make_method(method, config, seed=case_seed)
         plan = PackingPlan(method=method, set_name=set_name, seed=case_seed, items=len(case))
+        simulator = _worker["simulator"]
         start = time.perf_counter()
+        simulator.reset()
         run_episode(
             case,
             sequence,
-            placement,
-            _worker["simulator"],
+            PolicyPlacer(policy, heightmaps, config.box.pixel_size),
+            simulator,
             config,
             plan,
-            heightmaps=heightmaps,
             on_placement=(lambda _p: progress.put(1)) if progress is not None else None,
         )
         rows.append(

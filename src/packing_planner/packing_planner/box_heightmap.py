@@ -3,6 +3,7 @@
 Rows run along the box x axis, columns along y; a value is the height (m) of
 the top surface above the box floor (0 = empty floor).
 """
+
 from __future__ import annotations
 
 import numpy as np
@@ -24,25 +25,31 @@ def validate_heightmap(
     """Checked float32 C-contiguous copy of a box heightmap; tiny negative heights become 0."""
     array = np.asarray(heightmap)
     if array.ndim != 2:
-        raise HeightmapError(f"box heightmap must be 2-D (rows along x, columns along y), got {array.ndim}-D")
+        raise HeightmapError(
+            f"box heightmap must be 2-D (rows along x, columns along y), got {array.ndim}-D"
+        )
     if array.shape != tuple(expected_shape):
         raise HeightmapError(
             f"box heightmap has shape {array.shape}, expected {tuple(expected_shape)} "
             f"(box resolution rows x columns)"
         )
     if not (np.issubdtype(array.dtype, np.floating) or np.issubdtype(array.dtype, np.integer)):
-        raise HeightmapError(f"box heightmap must hold real numbers (metres), got dtype {array.dtype}")
+        raise HeightmapError(
+            f"box heightmap must hold real numbers (metres), got dtype {array.dtype}"
+        )
     checked = np.array(array, dtype=np.float32, order="C")
     non_finite = int(np.count_nonzero(~np.isfinite(checked)))
     if non_finite:
         raise HeightmapError(
-            f"box heightmap has {non_finite} NaN/inf pixel(s); fill holes (e.g. with neighbouring heights) first"
+            f"box heightmap has {non_finite} NaN/inf pixel(s); "
+            "fill holes (e.g. with neighbouring heights) first"
         )
     below = int(np.count_nonzero(checked < -_NEGATIVE_TOLERANCE))
     if below:
         raise HeightmapError(
-            f"box heightmap has {below} pixel(s) below the floor by more than {_NEGATIVE_TOLERANCE} m "
-            f"(min {float(checked.min()):.4f} m); heights are measured up from the box floor"
+            f"box heightmap has {below} pixel(s) below the floor by more than "
+            f"{_NEGATIVE_TOLERANCE} m (min {float(checked.min()):.4f} m); heights are measured "
+            "up from the box floor"
         )
     np.maximum(checked, 0.0, out=checked)
     if max_height is not None:
@@ -58,17 +65,23 @@ def validate_heightmap(
 def place_on_heightmap(
     box_heightmap: np.ndarray, heightmaps: OrientedHeightmaps, row: int, col: int, z: float
 ) -> np.ndarray:
-    """New box heightmap after placing the object with its footprint centre at (row, col), lowest point at z.
+    """New box heightmap after a placement: footprint centre at (row, col), lowest point at z.
 
     H[p] = max(H[p], z + top[s, t]) over the object's footprint pixels.
     """
     corner_row, corner_col = footprint_corner(row, col, heightmaps.top.shape)
     foot_rows, foot_cols = heightmaps.top.shape
     box_rows, box_cols = np.shape(box_heightmap)
-    if corner_row < 0 or corner_col < 0 or corner_row + foot_rows > box_rows or corner_col + foot_cols > box_cols:
+    if (
+        corner_row < 0
+        or corner_col < 0
+        or corner_row + foot_rows > box_rows
+        or corner_col + foot_cols > box_cols
+    ):
         raise ValueError(
-            f"footprint of {foot_rows}x{foot_cols} pixels centred at ({row}, {col}) crosses the walls "
-            f"of a {box_rows}x{box_cols} box heightmap; use a position where the landing height is finite"
+            f"footprint of {foot_rows}x{foot_cols} pixels centred at ({row}, {col}) crosses "
+            f"the walls of a {box_rows}x{box_cols} box heightmap; use a position where the "
+            "landing height is finite"
         )
     updated = np.array(box_heightmap, dtype=np.float32, order="C")
     window = updated[corner_row : corner_row + foot_rows, corner_col : corner_col + foot_cols]
@@ -78,7 +91,7 @@ def place_on_heightmap(
 
 
 def downsample_max(heightmap: np.ndarray, factor: int) -> np.ndarray:
-    """Block maximum over factor x factor pixels; ragged edge blocks are smaller (shape ceil(n / factor))."""
+    """Block maximum over factor x factor pixels, shape ceil(n / factor); edge blocks may be cut."""
     if int(factor) != factor or factor < 1:
         raise ValueError(f"downsampling factor must be a positive integer, got {factor}")
     factor = int(factor)

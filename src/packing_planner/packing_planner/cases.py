@@ -8,7 +8,7 @@ from typing import Sequence
 from packing_sim.object_model import ObjectInstance, ObjectModel
 from packing_sim.object_sets import ObjectPool, draw_case, load_pool, with_collision
 
-from .config import PackingConfig
+from packing_sim.config import PackingConfig
 
 LOG = logging.getLogger(__name__)
 

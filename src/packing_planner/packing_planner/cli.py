@@ -14,7 +14,7 @@ from packing_sim.config import BoxSpec
 from packing_sim.object_model import MeshError
 from packing_sim.mesh_sources import ObjectSourceError
 
-from .config import ConfigError, PackingConfig, load_config
+from packing_sim.config import ConfigError, PackingConfig, load_config
 from .methods import UnknownMethodError
 
 LOG = logging.getLogger("packing")
@@ -59,12 +59,12 @@ def cmd_plan(args: argparse.Namespace) -> int:
     config = _config(args)
     _pool, models = load_set(config, args.set, args.objects, args.mesh_scale, args.workers)
     case = prepare_case(config, models, args.items, args.seed, workers=args.workers)
-    result, simulator = plan_case(config, case, args.method, args.seed, args.set)
+    result = plan_case(config, case, args.method, args.seed, args.set)
     try:
         json_path = write_plan_json(args.json, result.plan)
-        png_path = write_plan_png(args.png, result, simulator, config) if args.png else None
+        png_path = write_plan_png(args.png, result, config) if args.png else None
     finally:
-        simulator.close()
+        result.simulator.close()
     m = result.plan.metrics
     print(
         f"{args.method}: packed {m.packed}/{args.items}, C={m.compactness:.3f} P={m.pyramidality:.3f} "

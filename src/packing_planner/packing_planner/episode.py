@@ -1,41 +1,75 @@
-"""One packing episode: sequence policy -> placement policy -> simulator, until done.
+"""One packing episode: sequence policy -> placement -> simulator, until done.
 
 The episode ends when every object is in the box or no remaining object has a
 legal placement. An object found without a legal placement is dropped for good
 (the box only fills up), and so is one whose placement raised an error: the
-rest of the plan goes on.
+rest of the plan goes on. The same loop runs in-process (`packing plan`) and
+over ROS services (manager_node), through the two small protocols below.
 """
 from __future__ import annotations
 
 import logging
 import time
-from dataclasses import dataclass, field
-from typing import Callable, Sequence
+from dataclasses import dataclass
+from typing import Callable, Protocol, Sequence
 
 import numpy as np
 
+from packing_msgs_py.plan import EpisodeMetrics, PackingPlan, PlannedPlacement
+from packing_sim.config import PackingConfig
 from packing_sim.object_model import ObjectInstance
-from packing_sim.simulator import PackingSimulator
+from packing_sim.simulator import PlacementOutcome
 
 from .box_heightmap import validate_heightmap
-from .config import PackingConfig
 from .landing import placement_pose
 from .metrics import compactness, objective, pyramidality, stability_rate
 from .object_heightmaps import OrientedHeightmaps, instance_heightmaps
-from packing_msgs_py.plan import EpisodeMetrics, PackingPlan, PlannedPlacement
 from .policies.base import PackingState, PlacementPolicy, SequencePolicy
 
+
+@dataclass(frozen=True)
+class PlacementDecision:
+    """A decided pose (box frame, canonical origin) for one object."""
+
+    position: np.ndarray
+    quaternion: tuple[float, float, float, float]
+    orientation_index: int
+    score: float
+
+
+class Placer(Protocol):
+    """Decides where one object goes on the current box heightmap (None: nowhere legal)."""
+
+    def decide(self, box_heightmap: np.ndarray, instance: ObjectInstance) -> PlacementDecision | None: ...
+
+
+class EpisodeSimulator(Protocol):
+    """The simulator side of an episode (PackingSimulator, or a ROS client of sim_node)."""
+
+    def place(self, instance: ObjectInstance, position: np.ndarray, quaternion) -> PlacementOutcome: ...
+
+    def scan_heightmap(self) -> np.ndarray: ...
+
+
+class PolicyPlacer:
+    """A placement policy over precomputed per-orientation heightmaps."""
+
+    def __init__(
+        self, policy: PlacementPolicy, heightmaps: dict[int, list[OrientedHeightmaps]], pixel_size: float
+    ) -> None:
+        self.policy = policy
+        self.heightmaps = heightmaps
+        self.pixel_size = pixel_size
+
+    def decide(self, box_heightmap: np.ndarray, instance: ObjectInstance) -> PlacementDecision | None:
+        choice = self.policy.choose(box_heightmap, self.heightmaps[instance.instance_id])
+        if choice is None:
+            return None
+        position, quaternion = placement_pose(choice.heightmaps, choice.row, choice.col, choice.z, self.pixel_size)
+        return PlacementDecision(position, quaternion, choice.heightmaps.orientation.index, float(choice.score))
+
+
 LOG = logging.getLogger(__name__)
-
-
-@dataclass
-class EpisodeResult:
-    """The plan plus the final box heightmap and the time spent preparing heightmaps."""
-
-    plan: PackingPlan
-    box_heightmap: np.ndarray
-    heightmap_time_s: float
-    orientations: dict[int, int] = field(default_factory=dict)  # object id -> distinct orientations
 
 
 def case_heightmaps(
@@ -50,23 +84,20 @@ def case_heightmaps(
 def run_episode(
     case: Sequence[ObjectInstance],
     sequence: SequencePolicy,
-    placement: PlacementPolicy,
-    simulator: PackingSimulator,
+    placer: Placer,
+    simulator: EpisodeSimulator,
     config: PackingConfig,
     plan: PackingPlan,
-    heightmaps: dict[int, list[OrientedHeightmaps]] | None = None,
     on_placement: Callable[[PlannedPlacement], None] | None = None,
     deadline: float | None = None,
-) -> EpisodeResult:
-    """Pack `case` into the simulator's box, filling `plan` (placements, skipped, metrics).
+) -> tuple[PackingPlan, np.ndarray]:
+    """Pack `case` into the (freshly reset) simulator's box, filling `plan`.
 
-    `deadline` is a time.monotonic() value after which no new object is started.
+    Returns the plan (placements, skipped objects, metrics) and the final box
+    heightmap. `deadline` is a time.monotonic() value after which no new object
+    is started.
     """
-    heightmap_time = 0.0
-    if heightmaps is None:
-        heightmaps, heightmap_time = case_heightmaps(case, config)
     box = config.box
-    simulator.reset()
     box_heightmap = validate_heightmap(simulator.scan_heightmap(), box.shape, box.height)
     remaining = list(case)
     packed_volume = 0.0
@@ -78,20 +109,19 @@ def run_episode(
         state = PackingState(box_heightmap, tuple(remaining), packed_volume)
         chosen = None
         for instance in sequence.rank(state):
-            choice = placement.choose(box_heightmap, heightmaps[instance.instance_id])
-            if choice is not None:
-                chosen = (instance, choice)
+            decision = placer.decide(box_heightmap, instance)
+            if decision is not None:
+                chosen = (instance, decision)
                 break
             remaining.remove(instance)
             plan.skipped.append({"object_id": instance.instance_id, "reason": "no legal placement"})
         if chosen is None:
             break
-        instance, choice = chosen
+        instance, decision = chosen
         planning_time = time.perf_counter() - start
         remaining.remove(instance)
-        position, quaternion = placement_pose(choice.heightmaps, choice.row, choice.col, choice.z, box.pixel_size)
         try:
-            outcome = simulator.place(instance, position, quaternion)
+            outcome = simulator.place(instance, decision.position, decision.quaternion)
         except Exception as err:  # a broken object must not lose the rest of the plan
             LOG.error("placing object %d (%s) failed: %s", instance.instance_id, instance.model.name, err)
             plan.skipped.append({"object_id": instance.instance_id, "reason": f"simulation failed: {err}"})
@@ -102,10 +132,10 @@ def run_episode(
             object_name=instance.model.name,
             mesh_path=instance.model.mesh_path,
             scale=instance.scale,
-            position=tuple(float(v) for v in position),
-            quaternion=tuple(float(v) for v in quaternion),
-            orientation_index=choice.heightmaps.orientation.index,
-            score=float(choice.score),
+            position=tuple(float(v) for v in decision.position),
+            quaternion=tuple(float(v) for v in decision.quaternion),
+            orientation_index=decision.orientation_index,
+            score=decision.score,
             stable=bool(outcome.stable),
             inside_box=bool(outcome.inside_box),
             settled_position=tuple(float(v) for v in outcome.settled_position),
@@ -121,8 +151,7 @@ def run_episode(
     placed_ids = {p.object_id for p in plan.placements if p.inside_box}
     plan.unpacked = sorted(o.instance_id for o in case if o.instance_id not in placed_ids)
     plan.metrics = episode_metrics(plan, packed_volume, box_heightmap, config)
-    counts = {k: len(v) for k, v in heightmaps.items()}
-    return EpisodeResult(plan, box_heightmap, heightmap_time, counts)
+    return plan, box_heightmap
 
 
 def episode_metrics(

@@ -17,8 +17,8 @@ from packing_sim.object_model import ObjectInstance
 from packing_sim.simulator import PackingSimulator
 
 from .cases import physics_ready
-from .config import PackingConfig
-from .episode import case_heightmaps, run_episode
+from packing_sim.config import PackingConfig
+from .episode import PolicyPlacer, case_heightmaps, run_episode
 from .landing import landing_height_map
 from .methods import make_method
 from .object_heightmaps import instance_heightmaps
@@ -74,7 +74,7 @@ def run_kernel_bench(config: PackingConfig, repeats: int = 5) -> str:
     models = {m.name: m for m in pool.models}
     instances = [ObjectInstance(i, models[name], 1.0) for i, name in enumerate(BENCH_OBJECTS) if name in models]
     rng = np.random.default_rng(0)
-    pile = [ObjectInstance(i, instances[i % len(instances)].model, float(rng.uniform(0.8, 1.2))) for i in range(30)]
+    pile = [ObjectInstance(i, instances[i % len(instances)].model, float(rng.uniform(0.8, 1.2))) for i in range(20)]
     pile = physics_ready(pile, config, progress=False)
 
     rows: list[tuple[str, str]] = []
@@ -84,11 +84,11 @@ def run_kernel_bench(config: PackingConfig, repeats: int = 5) -> str:
     simulator = _TimedSimulator(config.box, config.sim)
     simulator.settle_times = []
     try:
-        sequence, placement = make_method("bbox-hm", config)
+        sequence, policy = make_method("bbox-hm", config)
         maps, _ = case_heightmaps(pile, config)
-        plan = PackingPlan("bbox-hm", "bench", 0, len(pile))
-        result = run_episode(pile[:20], sequence, placement, simulator, config, plan, heightmaps=maps)
-        box_heightmap = result.box_heightmap
+        plan = PackingPlan("bbox-hm", "bench", 0, 20)
+        placer = PolicyPlacer(policy, maps, config.box.pixel_size)
+        _plan, box_heightmap = run_episode(pile, sequence, placer, simulator, config, plan)
         settles = list(simulator.settle_times)
     finally:
         simulator.close()

@@ -4,6 +4,7 @@ A placement is indexed by the box pixel (row, col) under the footprint centre;
 the footprint's corner pixel (its pixel (0, 0)) is then (row - h//2, col - w//2)
 for a footprint of h x w pixels, i.e. s = -floor(h/2) .. ceil(h/2)-1.
 """
+
 from __future__ import annotations
 
 import cv2
@@ -57,6 +58,17 @@ def landing_height_map(box_heightmap: np.ndarray, bottom: np.ndarray) -> np.ndar
     if valid_rows <= 0 or valid_cols <= 0:
         return landing
 
+    first_row, first_col = foot_rows // 2, foot_cols // 2
+    inside_window = (
+        slice(first_row, first_row + valid_rows),
+        slice(first_col, first_col + valid_cols),
+    )
+    if (
+        box_heightmap.min() == box_heightmap.max()
+    ):  # flat (e.g. empty) box: the lowest point touches
+        landing[inside_window] = box_heightmap.flat[0]
+        return landing
+
     # inside[i, j] is the landing height with the footprint's corner at box pixel (i, j).
     inside = np.full((valid_rows, valid_cols), -np.inf, dtype=np.float32)
     for level in np.unique(bottom[np.isfinite(bottom)]):
@@ -73,8 +85,7 @@ def landing_height_map(box_heightmap: np.ndarray, bottom: np.ndarray) -> np.ndar
         dilated = cv2.dilate(source, kernel, anchor=(0, 0), borderType=cv2.BORDER_REPLICATE)
         np.maximum(inside, dilated[:valid_rows, :valid_cols] - level, out=inside)
 
-    first_row, first_col = foot_rows // 2, foot_cols // 2
-    landing[first_row : first_row + valid_rows, first_col : first_col + valid_cols] = inside
+    landing[inside_window] = inside
     return landing
 
 

@@ -7,7 +7,7 @@ from __future__ import annotations
 
 from typing import Callable
 
-from .config import PackingConfig
+from packing_sim.config import PackingConfig
 from .policies.base import PlacementPolicy, SequencePolicy
 from .policies.placement import (
     HeightmapMinimization,

@@ -1,11 +1,12 @@
 """The paper's packing metrics: compactness, pyramidality, stability and the objective J."""
+
 from __future__ import annotations
 
 from typing import Sequence
 
 import numpy as np
 
-from packing_planner.config import ObjectiveWeights
+from packing_sim.config import ObjectiveWeights
 from packing_sim.config import BoxSpec
 
 
@@ -31,13 +32,15 @@ def pyramidality(total_volume: float, box_heightmap: np.ndarray, box: BoxSpec) -
     return float(total_volume / projected_volume)
 
 
-def objective(compactness: float, pyramidality: float, stability: float, weights: ObjectiveWeights) -> float:
+def objective(
+    compactness: float, pyramidality: float, stability: float, weights: ObjectiveWeights
+) -> float:
     """J = alpha C + beta P + gamma S."""
     return weights.alpha * compactness + weights.beta * pyramidality + weights.gamma * stability
 
 
 def stability_rate(stable_flags: Sequence[bool]) -> float:
-    """Fraction of placements that stayed stable; 0.0 when nothing was placed (no stability shown)."""
+    """Fraction of placements that stayed stable; 0.0 when nothing was placed (none shown)."""
     flags = list(stable_flags)
     if not flags:
         return 0.0

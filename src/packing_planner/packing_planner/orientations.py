@@ -5,6 +5,7 @@ the fixed box-frame axes (roll about x first, then pitch about y, then yaw
 about z). A rotation is applied to the canonical object (see
 packing_sim.object_model) and gives its orientation in the box frame.
 """
+
 from __future__ import annotations
 
 import math
@@ -13,7 +14,7 @@ from dataclasses import dataclass
 import numpy as np
 from scipy.spatial.transform import Rotation
 
-from packing_planner.config import OrientationConfig
+from packing_sim.config import OrientationConfig
 
 _SAME_ROTATION_TOLERANCE = 1e-6  # max abs difference of matrix entries
 _SNAP_TOLERANCE = 1e-12  # entries this close to 0 or +-1 become exact
@@ -45,7 +46,7 @@ def euler_to_matrix(roll: float, pitch: float, yaw: float) -> np.ndarray:
 
 
 def matrix_to_quaternion(rotation: np.ndarray) -> tuple[float, float, float, float]:
-    """(x, y, z, w) of a rotation matrix, sign fixed so that w >= 0 (first nonzero part > 0 if w = 0)."""
+    """(x, y, z, w) of a rotation matrix, signed so that w >= 0 (if w = 0: first nonzero > 0)."""
     quaternion = Rotation.from_matrix(rotation).as_quat()
     quaternion[np.abs(quaternion) < _SNAP_TOLERANCE] = 0.0
     leading = quaternion[3] if quaternion[3] != 0.0 else quaternion[np.flatnonzero(quaternion)[0]]

@@ -2,17 +2,30 @@
 from __future__ import annotations
 
 import json
+from dataclasses import dataclass
 from pathlib import Path
 from typing import Callable, Sequence
+
+import numpy as np
 
 from packing_sim.object_model import ObjectInstance
 from packing_sim.simulator import PackingSimulator
 
-from .config import PackingConfig
-from .episode import EpisodeResult, run_episode
+from packing_sim.config import PackingConfig
+from .episode import PolicyPlacer, case_heightmaps, run_episode
 from .methods import make_method
 from packing_msgs_py.plan import PackingPlan, PlannedPlacement
 from .render import save_plan_png
+
+
+@dataclass
+class PlanResult:
+    """A finished episode: the plan, the final box heightmap and the simulator (still open)."""
+
+    plan: PackingPlan
+    box_heightmap: np.ndarray
+    simulator: PackingSimulator
+    heightmap_time_s: float  # preparing every object's per-orientation heightmaps
 
 
 def plan_case(
@@ -24,15 +37,18 @@ def plan_case(
     simulator: PackingSimulator | None = None,
     on_placement: Callable[[PlannedPlacement], None] | None = None,
     deadline: float | None = None,
-) -> tuple[EpisodeResult, PackingSimulator]:
-    """Run one episode; returns the result and the simulator (left open for pictures)."""
-    sequence, placement = make_method(method, config, seed=seed)
+) -> PlanResult:
+    """Plan one case in-process; the simulator stays open for pictures (close it)."""
+    sequence, policy = make_method(method, config, seed=seed)
+    heightmaps, heightmap_time = case_heightmaps(case, config)
     simulator = simulator or PackingSimulator(config.box, config.sim)
+    simulator.reset()
     plan = PackingPlan(method=method, set_name=set_name, seed=seed, items=len(case))
-    result = run_episode(
-        case, sequence, placement, simulator, config, plan, on_placement=on_placement, deadline=deadline
+    placer = PolicyPlacer(policy, heightmaps, config.box.pixel_size)
+    plan, box_heightmap = run_episode(
+        case, sequence, placer, simulator, config, plan, on_placement=on_placement, deadline=deadline
     )
-    return result, simulator
+    return PlanResult(plan, box_heightmap, simulator, heightmap_time)
 
 
 def write_plan_json(path: str | Path, plan: PackingPlan) -> Path:
@@ -43,6 +59,6 @@ def write_plan_json(path: str | Path, plan: PackingPlan) -> Path:
     return path
 
 
-def write_plan_png(path: str | Path, result: EpisodeResult, simulator: PackingSimulator, config: PackingConfig) -> Path:
+def write_plan_png(path: str | Path, result: PlanResult, config: PackingConfig) -> Path:
     """Picture of the packed box: simulator render and heightmap side by side."""
-    return save_plan_png(path, simulator.render_image(), result.box_heightmap, config.box, result.plan)
+    return save_plan_png(path, result.simulator.render_image(), result.box_heightmap, config.box, result.plan)

@@ -1,13 +1,19 @@
-"""Typed settings of the box, the physics simulator and the object pool.
+"""The suite's configuration: one YAML file loaded once into frozen dataclasses.
 
-All lengths are metres and all angles radians. The box frame has its origin at
-the inner bottom corner of the box, x along the box length, y along its width,
-z up.
+`config/packing.yaml` mirrors the defaults below section by section; any key
+left out keeps its default. All lengths are metres and all angles radians. The
+box frame has its origin at the inner bottom corner of the box, x along the box
+length, y along its width, z up.
 """
 from __future__ import annotations
 
+import dataclasses
 import math
 from dataclasses import dataclass, field
+from pathlib import Path
+from typing import Any, Mapping
+
+import yaml
 
 
 @dataclass(frozen=True)
@@ -72,3 +78,130 @@ class PoolConfig:
     decomposition_resolution: int = 50000
     convex_enough: float = 0.92  # above this convexity the hull alone is the collision shape
     excluded: tuple[str, ...] = field(default_factory=tuple)
+
+
+class ConfigError(ValueError):
+    """A configuration file or override is malformed."""
+
+
+@dataclass(frozen=True)
+class OrientationConfig:
+    """Discrete search intervals of the placement orientation (Euler roll, pitch, yaw)."""
+
+    roll_pitch_interval: float = math.pi / 2
+    yaw_interval: float = math.pi / 2
+
+    def __post_init__(self) -> None:
+        for name in ("roll_pitch_interval", "yaw_interval"):
+            value = getattr(self, name)
+            steps = 2 * math.pi / value if value > 0 else 0
+            if value <= 0 or abs(steps - round(steps)) > 1e-6:
+                raise ConfigError(f"orientations.{name}={value} must divide 2*pi (e.g. pi/2, pi/4)")
+
+
+@dataclass(frozen=True)
+class ObjectiveWeights:
+    """J = alpha * compactness + beta * pyramidality + gamma * stability."""
+
+    alpha: float = 0.75
+    beta: float = 0.25
+    gamma: float = 0.25
+
+
+@dataclass(frozen=True)
+class HeightmapConfig:
+    """Object heightmap rendering."""
+
+    height_quantum: float = 0.001  # bottom heightmaps are floored to this step (m)
+
+
+@dataclass(frozen=True)
+class HeuristicConfig:
+    """Settings of the heuristic placement policies."""
+
+    hm_resolution: int = 100  # HM's own heightmap resolution (pixels along x)
+    hm_tie_break: float = 0.01  # bottom-left term, per metre of x + y, in m^3 units
+    stable_contact_tolerance: float = 0.003  # a bottom pixel within this of the support touches it
+    stable_max_candidates: int = 300  # Stable HM checks at most this many HM-ranked candidates
+    stable_min_support: int = 3  # contact pixels needed for a support polygon
+
+
+@dataclass(frozen=True)
+class CaseConfig:
+    """How a packing case is drawn from an object set."""
+
+    items: int = 50
+    scale_min: float = 0.8
+    scale_max: float = 1.2
+    test_fraction: float = 0.3  # share of seeds reserved for test cases
+
+
+@dataclass(frozen=True)
+class PackingConfig:
+    """Everything the engine, the benchmark and the nodes read."""
+
+    box: BoxSpec = field(default_factory=BoxSpec)
+    sim: SimConfig = field(default_factory=SimConfig)
+    pool: PoolConfig = field(default_factory=PoolConfig)
+    orientations: OrientationConfig = field(default_factory=OrientationConfig)
+    objective: ObjectiveWeights = field(default_factory=ObjectiveWeights)
+    heightmaps: HeightmapConfig = field(default_factory=HeightmapConfig)
+    heuristics: HeuristicConfig = field(default_factory=HeuristicConfig)
+    cases: CaseConfig = field(default_factory=CaseConfig)
+    top_k: int = 20  # the manager scores at most this many candidates (largest bbox volume)
+
+    def replace(self, **sections: Any) -> "PackingConfig":
+        """Copy with whole sections or fields replaced, e.g. replace(box=BoxSpec(resolution=100))."""
+        return dataclasses.replace(self, **sections)
+
+
+def _build(cls: type, values: Mapping[str, Any], where: str) -> Any:
+    if not isinstance(values, Mapping):
+        raise ConfigError(f"{where} must be a mapping, got {type(values).__name__}")
+    known = {f.name: f for f in dataclasses.fields(cls)}
+    unknown = sorted(set(values) - set(known))
+    if unknown:
+        raise ConfigError(f"unknown key(s) {unknown} in {where}; known: {sorted(known)}")
+    kwargs = {}
+    for name, value in values.items():
+        default = getattr(cls(), name)
+        if dataclasses.is_dataclass(default):
+            kwargs[name] = _build(type(default), value, f"{where}.{name}")
+        elif isinstance(default, tuple):
+            kwargs[name] = tuple(value)
+        elif isinstance(default, bool):
+            kwargs[name] = bool(value)
+        elif isinstance(default, (int, float)):
+            if not isinstance(value, (int, float)) or isinstance(value, bool):
+                raise ConfigError(f"{where}.{name} must be a number, got {value!r}")
+            kwargs[name] = type(default)(value)
+        else:
+            kwargs[name] = value
+    try:
+        return cls(**kwargs)
+    except (TypeError, ValueError) as err:
+        raise ConfigError(f"{where}: {err}") from err
+
+
+def config_from_dict(values: Mapping[str, Any]) -> PackingConfig:
+    """Build a PackingConfig from nested dicts (sections as in config/packing.yaml)."""
+    return _build(PackingConfig, values or {}, "config")
+
+
+def load_config(path: str | Path | None = None) -> PackingConfig:
+    """Load a YAML file (None: the built-in defaults, identical to config/packing.yaml)."""
+    if path is None:
+        return PackingConfig()
+    path = Path(path)
+    try:
+        values = yaml.safe_load(path.read_text())
+    except OSError as err:
+        raise ConfigError(f"cannot read config file {path}: {err}") from err
+    except yaml.YAMLError as err:
+        raise ConfigError(f"config file {path} is not valid YAML: {err}") from err
+    return config_from_dict(values or {})
+
+
+def config_to_dict(config: PackingConfig) -> dict[str, Any]:
+    """Plain nested dict of a config (for JSON outputs)."""
+    return dataclasses.asdict(config)

@@ -6,11 +6,12 @@ turns such a file into a compound of convex hulls (one child shape per group;
 measured, see test_object_library), while a single-group concave OBJ would
 become its convex hull. Rules:
 - models whose canonical mesh is already split into convex parts (pybullet
-  random_urdfs, teddy, mug) use that file as it is;
+  random_urdfs, teddy) use that file as it is;
 - models with convexity >= pool.convex_enough use their convex hull alone;
 - the others are decomposed by V-HACD (vhacdx) in a separate process with a
   timeout, since the native code can crash or hang; on failure the convex hull
-  is used and a warning is logged.
+  is used, a warning is logged, and the hull is cached in place of the parts
+  (delete the cache entry to retry).
 """
 from __future__ import annotations
 
@@ -25,7 +26,7 @@ import vhacdx
 from packing_sim.config import PoolConfig
 from packing_sim.mesh_cache import bytes_digest, cache_key, write_obj_parts
 from packing_sim.mesh_sources import MeshSource
-from packing_sim.object_model import ObjectModel
+from packing_sim.object_model import MeshError, ObjectModel
 
 LOG = logging.getLogger(__name__)
 
@@ -52,7 +53,12 @@ def collision_file(model: ObjectModel, source: MeshSource | None, pool: PoolConf
     With `source=None` a canonical mesh of several `o` groups is taken to be
     convex parts already (only convex-part sources are written that way).
     """
-    mesh_bytes = Path(model.mesh_path).read_bytes()
+    try:
+        mesh_bytes = Path(model.mesh_path).read_bytes()
+    except OSError as err:
+        raise MeshError(
+            model.mesh_path, f"canonical mesh of {model.name} is unreadable ({err.strerror}); run load_pool again"
+        ) from err
     already_parts = source.convex_parts if source is not None else _object_groups(mesh_bytes) > 1
     if already_parts:
         return model.mesh_path

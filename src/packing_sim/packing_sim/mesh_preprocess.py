@@ -6,17 +6,23 @@ Steps (all lengths metres):
 2. Repair: merge duplicate vertices (texture seams), drop degenerate faces,
    cancel back-to-back duplicate faces (the zero-volume flaps that make 20 YCB
    scans non-watertight) and keep one of same-facing duplicates, make the
-   winding consistent and outward, fill small holes.
+   winding consistent, close each boundary loop (hole) with a fan around its
+   centroid, turn the normals outward. `watertight` reports the file's surface
+   before this repair.
 3. Volume and centre of mass: exact mass properties when the surface is closed
    (every directed edge matched by its reverse); the union of the convex parts
    sampled on a grid for part files; otherwise the voxelized, filled mesh
    (interior voxels plus half the surface voxels). Never `mesh.volume` of an
    open mesh.
-4. Resting pose: the most probable stable face of the convex hull. Every hull
+4. Resting pose ("stable in the plane"), on the convex hull: every hull
    triangle drains, by tipping over the edge beyond which the centre of mass
-   projects, into a face on which the centre of mass projects inside its facet;
-   a stable facet's probability is the solid angle (seen from the centre of
-   mass) of the triangles draining into it, over 4 pi.
+   projects, into a facet on which the centre of mass projects inside; a
+   stable facet's probability is the solid angle (seen from the centre of
+   mass) of the triangles draining into it, over 4 pi. Stable facets with
+   nearly equal normals form one pose (a cylinder's side strips); of the poses
+   at least half as probable as the likeliest, the one with the lowest centre
+   of mass is taken (see _resting_facet). About 10 ms per YCB mesh (median;
+   trimesh.poses.compute_stable_poses took 0.1-42 s).
 5. Canonical frame: that facet down, yaw turned so the footprint's bounding
    rectangle is the smallest with its long side along x, lowest point at z=0,
    bounding box centred at x=y=0.
@@ -34,7 +40,9 @@ from typing import Any, Sequence
 import numpy as np
 import trimesh
 from scipy import ndimage
-from scipy.spatial import ConvexHull, QhullError
+from scipy.sparse import coo_matrix
+from scipy.sparse.csgraph import connected_components
+from scipy.spatial import ConvexHull, QhullError, cKDTree
 
 from packing_sim.config import BoxSpec, PoolConfig
 from packing_sim.mesh_cache import cache_key, file_digest, read_json, read_obj_parts, write_json, write_obj_parts
@@ -43,13 +51,16 @@ from packing_sim.object_model import MeshError, ObjectModel
 
 LOG = logging.getLogger(__name__)
 
-ANALYSIS_VERSION = 1  # bump when the analysis below changes its results
+ANALYSIS_VERSION = 2  # bump when the analysis below changes its results
 VOXEL_BUDGET = 2_000_000  # voxels in the bounding box (fallback for open meshes), 64-256 along the largest side
 SAMPLES_ALONG_LARGEST_SIDE = 64  # grid sampling of convex-part unions
 MIN_SAMPLES_ALONG_SMALLEST_SIDE = 12
 MAX_GRID_SAMPLES = 4_000_000
 CLOSED_VOLUME_TOLERANCE = 0.01  # a closed surface enclosing more than its hull has overlapping shells
-MIN_SIDE = 1e-4  # metres; a mesh thinner than this in some axis is flat
+RESTING_GROUP_ANGLE = np.radians(20)  # stable facets this close in normal count as one resting pose
+LIKELY_POSE_FRACTION = 0.5  # poses this probable relative to the likeliest compete on height
+EQUAL_HEIGHT_TOLERANCE = 0.05  # centre-of-mass heights within 5% count as equal
+MIN_SIDE = 1e-4  # metres; a mesh thinner than this along a principal axis is flat
 
 
 def shape_difficulty(bbox_fill: float, convexity: float, thinness: float, pool: PoolConfig) -> str:
@@ -67,22 +78,39 @@ def analyse_mesh(source: MeshSource, pool: PoolConfig, box: BoxSpec, cache: Path
 
     The returned model has `collision_path=""`; see packing_sim.object_sets.with_collision.
     """
+    mesh_path, info_path = _entry_paths(source, cache)
+    info = _cached_info(mesh_path, info_path)
+    if info is None:
+        try:
+            parts, watertight = _load_parts(source)
+            info, canonical_parts = _canonicalise(parts, watertight, source)
+        except QhullError as err:
+            raise MeshError(source.path, f"has no proper convex hull (degenerate geometry): {err}") from err
+        write_obj_parts(mesh_path, [(part.vertices, part.faces) for part in canonical_parts])
+        write_json(info_path, info)
+    return _model(info, source, mesh_path, pool, box)
+
+
+def cached_analysis(source: MeshSource, pool: PoolConfig, box: BoxSpec, cache: Path) -> ObjectModel | None:
+    """The model from the cache, or None when this mesh has not been analysed yet (MeshError if unusable)."""
+    mesh_path, info_path = _entry_paths(source, cache)
+    info = _cached_info(mesh_path, info_path)
+    return None if info is None else _model(info, source, mesh_path, pool, box)
+
+
+def _cached_info(mesh_path: Path, info_path: Path) -> dict[str, Any] | None:
+    return read_json(info_path) if mesh_path.exists() else None
+
+
+def _entry_paths(source: MeshSource, cache: Path) -> tuple[Path, Path]:
+    """Cache files (canonical OBJ, metrics JSON) of a source; MeshError when it cannot be read."""
     try:
         digest = file_digest(source.path)
     except OSError as err:
         raise MeshError(source.path, f"cannot read the file ({err.strerror or err})") from err
-    key = cache_key(
-        digest, {"scale": source.scale, "convex_parts": source.convex_parts, "version": ANALYSIS_VERSION}
-    )
-    mesh_path = Path(cache) / "models" / f"{key}.obj"
-    info_path = mesh_path.with_suffix(".json")
-    info = read_json(info_path) if mesh_path.exists() else None
-    if info is None:
-        parts = _load_parts(source)
-        info, canonical_parts = _canonicalise(parts, source)
-        write_obj_parts(mesh_path, [(part.vertices, part.faces) for part in canonical_parts])
-        write_json(info_path, info)
-    return _model(info, source, mesh_path, pool, box)
+    params = {"scale": source.scale, "convex_parts": source.convex_parts, "version": ANALYSIS_VERSION}
+    mesh_path = Path(cache) / "models" / f"{cache_key(digest, params)}.obj"
+    return mesh_path, mesh_path.with_suffix(".json")
 
 
 def _model(info: dict[str, Any], source: MeshSource, mesh_path: Path, pool: PoolConfig, box: BoxSpec) -> ObjectModel:
@@ -110,8 +138,9 @@ def _model(info: dict[str, Any], source: MeshSource, mesh_path: Path, pool: Pool
     )
 
 
-def _load_parts(source: MeshSource) -> list[trimesh.Trimesh]:
-    """The source's mesh in metres, repaired; convex-part files give one hull per part."""
+def _load_parts(source: MeshSource) -> tuple[list[trimesh.Trimesh], bool]:
+    """The source's mesh in metres, repaired (convex-part files: one hull per part), and
+    whether the file's surface was watertight once duplicate vertices were merged."""
     if source.convex_parts:
         try:
             raw_parts = read_obj_parts(source.path)
@@ -126,7 +155,7 @@ def _load_parts(source: MeshSource) -> list[trimesh.Trimesh]:
                 LOG.debug("%s: skipping a flat convex part", source.path)
         if not hulls:
             raise MeshError(source.path, "has no convex part with volume (all parts are flat or empty)")
-        return hulls
+        return hulls, True
     try:
         loaded = trimesh.load(source.path, force="mesh", process=False)
     except Exception as err:  # trimesh's loaders raise many types for malformed files
@@ -134,7 +163,11 @@ def _load_parts(source: MeshSource) -> list[trimesh.Trimesh]:
     if not isinstance(loaded, trimesh.Trimesh) or len(loaded.faces) == 0:
         raise MeshError(source.path, "holds no triangles (empty mesh)")
     _check_vertices(loaded.vertices, source.path)
-    return [_repaired(np.asarray(loaded.vertices) * source.scale, np.asarray(loaded.faces), source.path)]
+    mesh = trimesh.Trimesh(np.asarray(loaded.vertices) * source.scale, np.asarray(loaded.faces), process=False)
+    _check_not_flat(mesh.vertices, source.path)
+    mesh.merge_vertices()
+    watertight = mesh.is_watertight
+    return [_repaired(mesh, source.path)], watertight
 
 
 def _check_vertices(vertices: np.ndarray, path: str) -> None:
@@ -144,17 +177,28 @@ def _check_vertices(vertices: np.ndarray, path: str) -> None:
         raise MeshError(path, "has non-finite (NaN or infinite) vertex coordinates")
 
 
-def _repaired(vertices: np.ndarray, faces: np.ndarray, path: str) -> trimesh.Trimesh:
-    mesh = trimesh.Trimesh(vertices, faces, process=False)
-    mesh.merge_vertices()
+def _check_not_flat(vertices: np.ndarray, path: str) -> None:
+    """MeshError when the vertices lie in a plane (or on a line), in any orientation."""
+    centred = vertices - vertices.mean(axis=0)
+    principal_axes = np.linalg.svd(centred, full_matrices=False)[2]
+    extents = np.ptp(centred @ principal_axes.T, axis=0)
+    if extents.min() < MIN_SIDE:
+        raise MeshError(
+            path, f"is flat (zero volume): {np.round(extents, 6).tolist()} m along its principal axes after scaling"
+        )
+
+
+def _repaired(mesh: trimesh.Trimesh, path: str) -> trimesh.Trimesh:
     mesh.update_faces(mesh.nondegenerate_faces())
     mesh.update_faces(_cancelled_duplicates(mesh.faces))
     mesh.remove_unreferenced_vertices()
     if len(mesh.faces) == 0:
         raise MeshError(path, "holds only degenerate (zero-area) triangles")
     trimesh.repair.fix_winding(mesh)
+    filled = _filled_holes(mesh)
+    if filled is not None:
+        mesh = filled
     trimesh.repair.fix_inversion(mesh)
-    trimesh.repair.fill_holes(mesh)
     return mesh
 
 
@@ -163,17 +207,51 @@ def _cancelled_duplicates(faces: np.ndarray) -> np.ndarray:
     first = faces.argmin(axis=1)
     rolled = np.take_along_axis(faces, (first[:, None] + np.arange(3)) % 3, axis=1)
     positive = rolled[:, 1] < rolled[:, 2]
-    keys = np.sort(faces, axis=1)
-    _, group, counts = np.unique(keys, axis=0, return_inverse=True, return_counts=True)
+    _, group, counts = np.unique(np.sort(faces, axis=1), axis=0, return_inverse=True, return_counts=True)
     group = group.ravel()
-    net = np.bincount(group, weights=np.where(positive, 1.0, -1.0), minlength=len(counts))
-    keep = np.zeros(len(faces), dtype=bool)
+    net = np.bincount(group, weights=np.where(positive, 1, -1), minlength=len(counts)).astype(np.int64)
+    keep = counts[group] == 1
+    order = np.argsort(group, kind="stable")
+    starts = np.cumsum(counts) - counts
     for index in np.flatnonzero(counts > 1):
-        members = np.flatnonzero(group == index)
-        wanted = positive[members] if net[index] > 0 else ~positive[members]
-        keep[members[wanted][: int(abs(net[index]))]] = True
-    keep[counts[group] == 1] = True
+        members = order[starts[index] : starts[index] + counts[index]]
+        facing = positive[members] if net[index] > 0 else ~positive[members]
+        keep[members[facing][: abs(net[index])]] = True
     return keep
+
+
+def _filled_holes(mesh: trimesh.Trimesh) -> trimesh.Trimesh | None:
+    """The mesh with each boundary loop closed by a fan around its centroid.
+
+    None when the boundary is not a set of simple loops (a non-manifold edge or
+    vertex), which leaves the mesh to the voxel fallback.
+    """
+    edges = mesh.faces[:, [0, 1, 1, 2, 2, 0]].reshape(-1, 2).astype(np.int64)
+    count = len(mesh.vertices)
+    boundary = edges[~np.isin(edges[:, 0] * count + edges[:, 1], edges[:, 1] * count + edges[:, 0])]
+    if len(boundary) == 0:
+        return mesh
+    if len(np.unique(boundary[:, 0])) != len(boundary):
+        return None
+    following = dict(zip(boundary[:, 0].tolist(), boundary[:, 1].tolist()))
+    vertices, faces, seen = [mesh.vertices], [mesh.faces], set()
+    for start in boundary[:, 0].tolist():
+        if start in seen:
+            continue
+        loop, vertex = [start], following[start]
+        seen.add(start)
+        while vertex != start:
+            if vertex in seen or vertex not in following:
+                return None
+            loop.append(vertex)
+            seen.add(vertex)
+            vertex = following[vertex]
+        loop_array = np.array(loop)
+        centre_index = count + len(vertices) - 1
+        vertices.append(mesh.vertices[loop_array].mean(axis=0, keepdims=True))
+        # the boundary edge a->b lies in an existing face, so the new face holds b->a
+        faces.append(np.column_stack([np.roll(loop_array, -1), loop_array, np.full(len(loop), centre_index)]))
+    return trimesh.Trimesh(np.vstack(vertices), np.vstack(faces), process=False)
 
 
 def _is_closed(mesh: trimesh.Trimesh) -> bool:
@@ -186,15 +264,11 @@ def _is_closed(mesh: trimesh.Trimesh) -> bool:
 
 
 def _canonicalise(
-    parts: Sequence[trimesh.Trimesh], source: MeshSource
+    parts: Sequence[trimesh.Trimesh], watertight: bool, source: MeshSource
 ) -> tuple[dict[str, Any], list[trimesh.Trimesh]]:
     """Metrics (canonical frame) and the parts moved into the canonical frame."""
     whole = trimesh.util.concatenate(list(parts)) if len(parts) > 1 else parts[0]
-    extents = whole.extents
-    if extents.min() < MIN_SIDE:
-        raise MeshError(
-            source.path, f"is flat (zero volume): extents {np.round(extents, 6).tolist()} m after scaling"
-        )
+    _check_not_flat(whole.vertices, source.path)
     hull = whole.convex_hull
     volume, center_of_mass, method = _volume_and_center(parts, whole, hull.volume, source.path)
     rotation = _resting_rotation(hull, center_of_mass)
@@ -214,7 +288,7 @@ def _canonicalise(
         "bbox_fill": min(1.0, volume / float(np.prod(extents))),
         "convexity": min(1.0, volume / hull.volume),
         "thinness": float(extents.min() / extents.max()),
-        "watertight": bool(all(part.is_watertight for part in parts)),
+        "watertight": bool(watertight),
         "volume_method": method,
         "parts": len(parts),
     }
@@ -297,34 +371,70 @@ def _surface_samples(triangles: np.ndarray, spacing: float) -> np.ndarray:
 
 def _resting_rotation(hull: trimesh.Trimesh, center_of_mass: np.ndarray) -> np.ndarray:
     """Rotation (3x3) that puts the most probable stable hull facet on the plane z=0."""
-    triangles = hull.triangles  # (m, 3, 3)
-    normals = hull.face_normals
-    facet_of = np.arange(len(hull.faces))
+    facet_of = np.full(len(hull.faces), -1)
     for facet_index, faces in enumerate(hull.facets):
-        facet_of[faces] = len(hull.faces) + facet_index
+        facet_of[faces] = facet_index
+    single = facet_of < 0
+    facet_of[single] = len(hull.facets) + np.arange(single.sum())
+    facet_count = int(facet_of.max()) + 1
+    normals = np.zeros((facet_count, 3))
+    np.add.at(normals, facet_of, hull.face_normals * hull.area_faces[:, None])
+    normals /= np.linalg.norm(normals, axis=1, keepdims=True)
+    probability = _stable_facet_probability(hull, facet_of, facet_count, center_of_mass)
+    heights = np.full(facet_count, np.inf)  # distance from the centre of mass to each facet plane
+    np.minimum.at(heights, facet_of, np.einsum("ij,ij->i", hull.triangles[:, 0] - center_of_mass, hull.face_normals))
+    best = _resting_facet(normals, heights, probability)
+    return trimesh.geometry.align_vectors(normals[best], [0.0, 0.0, -1.0])[:3, :3]
+
+
+def _stable_facet_probability(
+    hull: trimesh.Trimesh, facet_of: np.ndarray, facet_count: int, center_of_mass: np.ndarray
+) -> np.ndarray:
+    """Per facet: the share of directions (solid angle from the centre of mass) that settle on it."""
+    triangles = hull.triangles
+    normals = hull.face_normals
     depth = np.einsum("ij,ij->i", center_of_mass - triangles[:, 0], normals)
     projections = center_of_mass - depth[:, None] * normals
     barycentric = trimesh.triangles.points_to_barycentric(triangles, projections)
-    inside_triangle = barycentric.min(axis=1) >= -1e-9
-    if not inside_triangle.any():  # numerical corner case: take the face nearest the centre of mass
-        inside_triangle = depth == depth.max()
-    stable_facets = np.unique(facet_of[inside_triangle])
-    stable = np.isin(facet_of, stable_facets)
-    # Tip over the edge opposite the most negative barycentric coordinate.
-    neighbours = _edge_neighbours(hull)
-    next_face = np.where(stable, np.arange(len(hull.faces)), neighbours[np.arange(len(hull.faces)), barycentric.argmin(axis=1)])
-    for _ in range(int(np.ceil(np.log2(len(hull.faces) + 1))) + 2):
+    inside = barycentric.min(axis=1) >= -1e-9
+    if not inside.any():  # numerical corner case: the face nearest the centre of mass
+        inside = depth == depth.max()
+    stable = np.isin(facet_of, facet_of[inside])
+    # An unstable face tips over its edge opposite the most negative barycentric coordinate.
+    faces = np.arange(len(hull.faces))
+    next_face = np.where(stable, faces, _edge_neighbours(hull)[faces, barycentric.argmin(axis=1)])
+    for _ in range(int(np.ceil(np.log2(len(faces) + 1))) + 1):
         next_face = next_face[next_face]
+    settles = stable[next_face]  # faces caught in a tipping cycle settle nowhere
     solid_angles = _solid_angles(triangles - center_of_mass)
-    reached = stable[next_face]
-    sink_facets = facet_of[next_face[reached]]
-    probability = np.bincount(
-        np.searchsorted(stable_facets, sink_facets), weights=solid_angles[reached], minlength=len(stable_facets)
+    return np.bincount(facet_of[next_face[settles]], weights=solid_angles[settles], minlength=facet_count) / (
+        4 * np.pi
     )
-    best_facet = stable_facets[int(np.argmax(probability))]
-    best_faces = np.flatnonzero(facet_of == best_facet)
-    normal = np.average(normals[best_faces], axis=0, weights=hull.area_faces[best_faces])
-    return trimesh.geometry.align_vectors(normal / np.linalg.norm(normal), [0.0, 0.0, -1.0])[:3, :3]
+
+
+def _resting_facet(normals: np.ndarray, heights: np.ndarray, probability: np.ndarray) -> int:
+    """The facet to rest on: the lowest of the likely resting poses (index into `normals`).
+
+    Stable facets whose normals are within RESTING_GROUP_ANGLE (single
+    linkage) form one resting pose, so the many strips of a cylinder's side or
+    the facets of a scanned, slightly curved face add up instead of each
+    losing to one flat end. Among the poses at least LIKELY_POSE_FRACTION as
+    probable as the likeliest, the lowest centre of mass wins (a puck lies
+    flat, a pencil on its side), the likelier pose among nearly equal heights;
+    within the pose, its likeliest facet.
+    """
+    stable = np.flatnonzero(probability > 0)
+    pairs = cKDTree(normals[stable]).query_pairs(2 * np.sin(RESTING_GROUP_ANGLE / 2), output_type="ndarray")
+    graph = coo_matrix((np.ones(len(pairs)), (pairs[:, 0], pairs[:, 1])), shape=(len(stable), len(stable)))
+    group_count, group = connected_components(graph, directed=False)
+    group_probability = np.bincount(group, weights=probability[stable], minlength=group_count)
+    representative = np.zeros(group_count, dtype=np.int64)
+    for index in np.argsort(probability[stable]):  # ascending: the likeliest facet is written last
+        representative[group[index]] = stable[index]
+    likely = np.flatnonzero(group_probability >= LIKELY_POSE_FRACTION * group_probability.max())
+    likely_heights = heights[representative[likely]]
+    low = likely[likely_heights <= likely_heights.min() * (1 + EQUAL_HEIGHT_TOLERANCE)]
+    return int(representative[low[np.argmax(group_probability[low])]])
 
 
 def _edge_neighbours(hull: trimesh.Trimesh) -> np.ndarray:

@@ -4,14 +4,16 @@ Each source is a mesh file plus the factor that turns its units into metres.
 pybullet_data objects take that factor from the `<mesh scale="...">` of their
 URDF. The pybullet objects used (besides `random_urdfs/000..999`, whose OBJ
 files are already split into convex parts) are the duck, the teddy bear (convex
-parts), the lego brick, the mug (its convex-part collision mesh), the domino
-and the three shape-sorter toys (cube, cylinder, prism). Left out: jenga (its
+parts), the lego brick, the mug (its visual mesh: the convex-part collision
+mesh `mug_col.obj` closes the cup), the domino and the three shape-sorter toys
+(cube, cylinder, prism). Left out: jenga (its
 URDF scales a unit cube non-uniformly), the soccer ball, bunny and torus (1-2 m
 wide) and scenery (planes, tables, trays).
 """
 from __future__ import annotations
 
 import xml.etree.ElementTree as ElementTree
+from collections import Counter
 from dataclasses import dataclass
 from pathlib import Path
 
@@ -40,7 +42,7 @@ _PYBULLET_OBJECTS: dict[str, tuple[str, str | None, bool]] = {
     "duck": ("duck.obj", "duck_vhacd.urdf", False),
     "teddy": ("teddy2_VHACD_CHs.obj", "teddy_vhacd.urdf", True),
     "lego": ("lego/lego.obj", "lego/lego.urdf", False),
-    "mug": ("objects/mug_col.obj", "objects/mug.urdf", True),
+    "mug": ("objects/mug.obj", "objects/mug.urdf", False),
     "domino": ("domino/domino.obj", "domino/domino.urdf", False),
     "toy_cube": ("toys/cube.obj", None, False),
     "toy_cylinder": ("toys/cylinder.obj", None, False),
@@ -107,8 +109,9 @@ def user_sources(directory: str | Path, mesh_scale: float = 1.0) -> list[MeshSou
     if not paths:
         raise ObjectSourceError(f"objects folder {folder} holds no mesh files ({', '.join(MESH_SUFFIXES)})")
     stems = [path.relative_to(folder).with_suffix("").as_posix() for path in paths]
+    stem_counts = Counter(stems)
     sources = []
     for path, stem in zip(paths, stems):
-        name = stem if stems.count(stem) == 1 else path.relative_to(folder).as_posix()
+        name = stem if stem_counts[stem] == 1 else path.relative_to(folder).as_posix()
         sources.append(MeshSource(f"user/{name}", str(path), float(mesh_scale), False))
     return sources

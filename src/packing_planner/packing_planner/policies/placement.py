@@ -7,7 +7,7 @@ import numpy as np
 
 from packing_sim.config import BoxSpec
 
-from ..config import HeuristicConfig
+from packing_sim.config import HeuristicConfig
 from ..landing import footprint_corner
 from ..object_heightmaps import OrientedHeightmaps
 from .base import PlacementChoice
