@@ -19,11 +19,13 @@ sim:
   freeze_settled: true
 pool:
   sources: [ycb, pybullet]
-  min_largest_side: 0.03
+  min_largest_side: 0.07   # leave out dice, marbles, nuts, small fruit and balls
   pybullet_random_urdfs: 60
+  random_urdf_scale: 1.6   # random_urdfs blobs enlarged to YCB-like sizes
   easy_min_bbox_fill: 0.45
   easy_min_convexity: 0.85
   easy_min_thinness: 0.15
+  max_faces: 4000          # canonical meshes decimated to about this many faces
   decomposition_max_hulls: 16
   decomposition_resolution: 50000
   convex_enough: 0.92

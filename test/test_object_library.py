@@ -151,8 +151,9 @@ def test_ycb_bowl_scan_is_repaired_and_rests_upright():
     model = load_pool(CONFIG, names=["ycb/024_bowl"]).by_name("ycb/024_bowl")
     assert not model.watertight  # the scan has pinched, non-manifold flaps
     mesh = model.mesh
-    assert mesh.is_watertight  # the canonical mesh is the repaired one
-    assert model.volume == pytest.approx(mesh.volume, rel=1e-6)
+    assert mesh.is_watertight  # the canonical mesh is the repaired one, decimated
+    assert len(mesh.faces) <= CONFIG.pool.max_faces * 1.05
+    assert model.volume == pytest.approx(mesh.volume, rel=0.05)  # volume is from the full mesh
     assert 0 < model.volume < 0.1 * mesh.convex_hull.volume  # a thin shell, not a filled dome
     hits, _, _ = mesh.ray.intersects_location([[0.0, 0.0, 1.0]], [[0.0, 0.0, -1.0]])
     assert hits[:, 2].max() < 0.2 * model.extents[2]  # looking down into the bowl: it is upright

@@ -68,12 +68,14 @@ class PoolConfig:
     """Which meshes form the object pool, and the easy/hard rule."""
 
     sources: tuple[str, ...] = ("ycb", "pybullet")
-    min_largest_side: float = 0.03  # leave out dice, marbles, nuts
+    min_largest_side: float = 0.07  # leave out dice, marbles, nuts, small fruit and balls
     pybullet_random_urdfs: int = 60  # how many of random_urdfs/000..999 join the pool
+    random_urdf_scale: float = 1.6  # enlarges those blobs (arbitrary URDF size) to YCB-like sizes
     # easy = regular shapes: volume / bbox volume, volume / hull volume, thinness
     easy_min_bbox_fill: float = 0.45
     easy_min_convexity: float = 0.85
     easy_min_thinness: float = 0.15  # smallest / largest extent
+    max_faces: int = 4000  # canonical meshes are decimated to about this many faces
     decomposition_max_hulls: int = 16
     decomposition_resolution: int = 50000
     convex_enough: float = 0.92  # above this convexity the hull alone is the collision shape

@@ -51,7 +51,7 @@ from packing_sim.object_model import MeshError, ObjectModel
 
 LOG = logging.getLogger(__name__)
 
-ANALYSIS_VERSION = 2  # bump when the analysis below changes its results
+ANALYSIS_VERSION = 3  # bump when the analysis below changes its results
 VOXEL_BUDGET = 2_000_000  # voxels in the bounding box (fallback for open meshes), 64-256 along the largest side
 SAMPLES_ALONG_LARGEST_SIDE = 64  # grid sampling of convex-part unions
 MIN_SAMPLES_ALONG_SMALLEST_SIDE = 12
@@ -78,7 +78,7 @@ def analyse_mesh(source: MeshSource, pool: PoolConfig, box: BoxSpec, cache: Path
 
     The returned model has `collision_path=""`; see packing_sim.object_sets.with_collision.
     """
-    mesh_path, info_path = _entry_paths(source, cache)
+    mesh_path, info_path = _entry_paths(source, pool, cache)
     info = _cached_info(mesh_path, info_path)
     if info is None:
         try:
@@ -86,14 +86,30 @@ def analyse_mesh(source: MeshSource, pool: PoolConfig, box: BoxSpec, cache: Path
             info, canonical_parts = _canonicalise(parts, watertight, source)
         except QhullError as err:
             raise MeshError(source.path, f"has no proper convex hull (degenerate geometry): {err}") from err
-        write_obj_parts(mesh_path, [(part.vertices, part.faces) for part in canonical_parts])
+        simplified = _decimated(canonical_parts, pool.max_faces)
+        write_obj_parts(mesh_path, [(part.vertices, part.faces) for part in simplified])
         write_json(info_path, info)
     return _model(info, source, mesh_path, pool, box)
 
 
+def _decimated(parts: Sequence[trimesh.Trimesh], max_faces: int) -> list[trimesh.Trimesh]:
+    """Parts with at most about max_faces faces in all (quadric decimation), for fast scans and rays.
+
+    Volume, centre of mass and the resting pose come from the full mesh before this.
+    """
+    total = sum(len(part.faces) for part in parts)
+    if total <= max_faces:
+        return list(parts)
+    out = []
+    for part in parts:
+        target = max(8, int(len(part.faces) * max_faces / total))
+        out.append(part.simplify_quadric_decimation(face_count=target) if len(part.faces) > target else part)
+    return out
+
+
 def cached_analysis(source: MeshSource, pool: PoolConfig, box: BoxSpec, cache: Path) -> ObjectModel | None:
     """The model from the cache, or None when this mesh has not been analysed yet (MeshError if unusable)."""
-    mesh_path, info_path = _entry_paths(source, cache)
+    mesh_path, info_path = _entry_paths(source, pool, cache)
     info = _cached_info(mesh_path, info_path)
     return None if info is None else _model(info, source, mesh_path, pool, box)
 
@@ -102,13 +118,18 @@ def _cached_info(mesh_path: Path, info_path: Path) -> dict[str, Any] | None:
     return read_json(info_path) if mesh_path.exists() else None
 
 
-def _entry_paths(source: MeshSource, cache: Path) -> tuple[Path, Path]:
+def _entry_paths(source: MeshSource, pool: PoolConfig, cache: Path) -> tuple[Path, Path]:
     """Cache files (canonical OBJ, metrics JSON) of a source; MeshError when it cannot be read."""
     try:
         digest = file_digest(source.path)
     except OSError as err:
         raise MeshError(source.path, f"cannot read the file ({err.strerror or err})") from err
-    params = {"scale": source.scale, "convex_parts": source.convex_parts, "version": ANALYSIS_VERSION}
+    params = {
+        "scale": source.scale,
+        "convex_parts": source.convex_parts,
+        "max_faces": pool.max_faces,
+        "version": ANALYSIS_VERSION,
+    }
     mesh_path = Path(cache) / "models" / f"{cache_key(digest, params)}.obj"
     return mesh_path, mesh_path.with_suffix(".json")
 

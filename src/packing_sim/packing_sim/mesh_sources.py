@@ -77,8 +77,12 @@ def urdf_mesh_scale(urdf_path: Path, mesh_file: str) -> float:
     raise ObjectSourceError(f"{urdf_path} has no <mesh filename=...> for {mesh_file}")
 
 
-def pybullet_sources(random_urdf_count: int) -> list[MeshSource]:
-    """The pybullet_data objects listed above plus the first `random_urdf_count` random_urdfs."""
+def pybullet_sources(random_urdf_count: int, random_urdf_scale: float = 1.0) -> list[MeshSource]:
+    """The pybullet_data objects listed above plus the first `random_urdf_count` random_urdfs.
+
+    The random_urdfs blobs have an arbitrary size in their URDFs; `random_urdf_scale`
+    multiplies it (PoolConfig.random_urdf_scale makes them YCB-sized).
+    """
     if random_urdf_count < 0:
         raise ValueError(f"random_urdf_count must be >= 0, got {random_urdf_count}")
     root = Path(pybullet_data.getDataPath())
@@ -89,7 +93,7 @@ def pybullet_sources(random_urdf_count: int) -> list[MeshSource]:
     folders = sorted(path for path in (root / "random_urdfs").iterdir() if path.name.isdigit())
     for folder in folders[:random_urdf_count]:
         mesh_path = folder / f"{folder.name}.obj"
-        scale = urdf_mesh_scale(folder / f"{folder.name}.urdf", mesh_path.name)
+        scale = urdf_mesh_scale(folder / f"{folder.name}.urdf", mesh_path.name) * random_urdf_scale
         sources.append(MeshSource(f"pybullet/random_urdfs/{folder.name}", str(mesh_path), scale, True))
     return sources
 

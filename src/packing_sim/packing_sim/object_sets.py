@@ -164,7 +164,7 @@ def _configured_sources(pool: PoolConfig) -> list[MeshSource]:
         if source_name == "ycb":
             sources.extend(ycb_sources())
         elif source_name == "pybullet":
-            sources.extend(pybullet_sources(ALL_RANDOM_URDFS))
+            sources.extend(pybullet_sources(ALL_RANDOM_URDFS, pool.random_urdf_scale))
         else:
             raise ObjectSourceError(f"unknown pool source {source_name!r} in pool.sources; use 'ycb' and/or 'pybullet'")
     return sources

@@ -96,8 +96,10 @@ def hm_candidates(
     """HM scores (Wang & Hauser 2019) of all coarse-legal placements, sorted ascending.
 
     The score is the sum of the coarse heightmap after placement (metres summed
-    over coarse pixels) plus `tie_break * (x + y)` with x, y the placement's
-    centre in metres, which prefers the bottom-left corner among equal sums.
+    over coarse pixels) plus `tie_break * (x + y + top)` with x, y the
+    placement's centre and top the object's resulting top height, in metres:
+    among equal sums (every orientation of a cuboid adds the same sum) it
+    prefers low placements, then the bottom-left corner.
     Also returns the pooled (top, bottom) of every orientation.
     """
     coarse_box = downsample_max(box_heightmap, factor) if factor > 1 else box_heightmap
@@ -117,7 +119,8 @@ def hm_candidates(
             continue
         footprint = np.isfinite(bottom)
         covered = footprint_sums(coarse_box, footprint)
-        score = base + footprint.sum() * landing + float(top[footprint].sum()) - covered + bias
+        top_height = landing + oriented.height
+        score = base + footprint.sum() * landing + float(top[footprint].sum()) - covered + bias + tie_break * top_height
         r, c = np.nonzero(legal)
         parts.append((np.full(r.size, index), r, c, landing[r, c], score[r, c]))
     if not parts:
