@@ -1,6 +1,7 @@
 """`packing`: command-line entry point of the suite.
 
-Subcommands: objects, plan, benchmark, bench-kernels, demo.
+Subcommands: objects, plan, benchmark, bench-kernels, demo; and for the ROS nodes:
+bringup, call, echo, bench-ros.
 """
 from __future__ import annotations
 
@@ -15,7 +16,7 @@ from packing_sim.object_model import MeshError
 from packing_sim.mesh_sources import ObjectSourceError
 
 from packing_sim.config import ConfigError, PackingConfig, load_config
-from .methods import UnknownMethodError
+from .methods import UnknownMethodError, method_parts
 
 LOG = logging.getLogger("packing")
 DEFAULT_METHODS = "random,bbox-hm,packit,stable-hm"
@@ -38,26 +39,33 @@ def _add_common(parser: argparse.ArgumentParser) -> None:
     parser.add_argument("--resolution", type=int, choices=(100, 200, 400), help="box heightmap resolution")
 
 
+def _load(config: PackingConfig, args: argparse.Namespace):
+    """The set's models; every mesh left out is reported on stderr with its reason."""
+    from .cases import load_set
+
+    pool, models = load_set(config, args.set, args.objects, args.mesh_scale, args.workers, progress=True)
+    for error in pool.errors:
+        print(f"skipped mesh: {error}", file=sys.stderr)
+    return pool, models
+
+
 def cmd_objects(args: argparse.Namespace) -> int:
     from packing_sim.object_sets import pool_table
 
-    from .cases import load_set
-
-    pool, models = load_set(_config(args), args.set, args.objects, args.mesh_scale, args.workers, progress=True)
+    pool, models = _load(_config(args), args)
     print(pool_table(models))
     easy = sum(m.difficulty == "easy" for m in pool.models)
     print(f"\n{len(models)} objects in set {args.set!r} ({easy} easy, {len(pool.models) - easy} hard in the pool)")
-    for error in pool.errors:
-        print(f"skipped: {error}")
     return 0
 
 
 def cmd_plan(args: argparse.Namespace) -> int:
-    from .cases import load_set, prepare_case
+    from .cases import prepare_case
     from .planning import plan_case, write_plan_json, write_plan_png
 
     config = _config(args)
-    _pool, models = load_set(config, args.set, args.objects, args.mesh_scale, args.workers)
+    method_parts(args.method)  # fail on a typo before any work
+    _pool, models = _load(config, args)
     case = prepare_case(config, models, args.items, args.seed, workers=args.workers)
     result = plan_case(config, case, args.method, args.seed, args.set)
     try:
@@ -78,12 +86,13 @@ def cmd_plan(args: argparse.Namespace) -> int:
 
 def cmd_benchmark(args: argparse.Namespace) -> int:
     from .benchmark import format_table, run_benchmark
-    from .cases import load_set
     from .render import save_benchmark_png
 
     config = _config(args)
     methods = [m.strip() for m in args.methods.split(",") if m.strip()]
-    _pool, models = load_set(config, args.set, args.objects, args.mesh_scale, args.workers)
+    for method in methods:
+        method_parts(method)
+    _pool, models = _load(config, args)
     result = run_benchmark(
         config, models, args.set, args.cases, args.items, methods, args.seed, workers=args.workers
     )
@@ -112,6 +121,104 @@ def cmd_demo(args: argparse.Namespace) -> int:
         set="easy", items=50, seed=0, method=DEMO_METHOD, json=str(out / "plan.json"), png=str(out / "plan.png"),
     )
     return cmd_plan(plan_args)
+
+
+def _ros_errors(command):
+    """Run a ROS subcommand; its BringupError/RosCliError become an error line and exit code 1."""
+    from .bringup import BringupError
+    from .ros_cli import RosCliError
+
+    def run(args: argparse.Namespace) -> int:
+        try:
+            return command(args)
+        except (BringupError, RosCliError) as err:
+            print(f"packing {args.command}: error: {err}", file=sys.stderr)
+            return 1
+
+    return run
+
+
+def _case_spec(args: argparse.Namespace):
+    from packing_sim.case_spec import CaseSpec
+
+    return CaseSpec(
+        object_names=tuple(args.objects or ()), object_set=args.set, items=args.items, seed=args.seed,
+        mesh_paths=tuple(str(Path(p).resolve()) for p in args.mesh_paths or ()), mesh_scale=args.mesh_scale,
+    )
+
+
+def cmd_bringup(args: argparse.Namespace) -> int:
+    from .bringup import run_bringup
+
+    parameters = {}
+    for item in args.param:
+        if ":=" not in item:
+            raise ValueError(f"-p {item!r}: write NAME:=VALUE, e.g. -p box.resolution:=100")
+        name, value = item.split(":=", 1)
+        parameters[name] = value
+    for name, value in (("placement_policy", args.placement_policy), ("sequence_policy", args.sequence_policy),
+                        ("call_timeout", args.call_timeout)):
+        if value is not None:
+            parameters[name] = str(value)
+    return run_bringup(args.params, parameters)
+
+
+def cmd_call(args: argparse.Namespace) -> int:
+    from .ros_cli import call_service
+
+    return call_service(args.service, _case_spec(args), args.method, args.time_budget, args.timeout)
+
+
+def cmd_echo(args: argparse.Namespace) -> int:
+    from .ros_cli import echo_topic
+
+    return echo_topic(args.topic, args.count, args.timeout)
+
+
+def cmd_bench_ros(args: argparse.Namespace) -> int:
+    from .ros_cli import bench_ros
+
+    bench_ros(args.config, _case_spec(args), args.method, args.repeats)
+    return 0
+
+
+def _add_ros_parsers(sub) -> None:
+    p = sub.add_parser("bringup", help="start sim_node, worker_node and manager_node and supervise them")
+    p.add_argument("--params", help="PackingConfig YAML for every node (default: built-in = config/packing.yaml)")
+    p.add_argument("--placement-policy", choices=("hm", "stable-hm", "packit", "random"))
+    p.add_argument("--sequence-policy", choices=("bbox", "volume", "random"))
+    p.add_argument("--call-timeout", type=float, help="s, the manager's per-call timeout (default 30)")
+    p.add_argument("-p", "--param", action="append", default=[], metavar="NAME:=VALUE",
+                   help="ROS parameter for every node, e.g. -p box.resolution:=100 (repeatable)")
+    p.set_defaults(func=_ros_errors(cmd_bringup))
+
+    def add_case(p: argparse.ArgumentParser, items: int) -> None:
+        p.add_argument("--set", default="easy", choices=("easy", "hard", "all"))
+        p.add_argument("--items", type=int, default=items, help="objects to draw (0: each named object once)")
+        p.add_argument("--seed", type=int, default=0)
+        p.add_argument("--objects", nargs="+", metavar="NAME", help="pool model names, e.g. ycb/024_bowl")
+        p.add_argument("--mesh-paths", nargs="+", metavar="PATH", help="mesh files to pack instead of pool objects")
+        p.add_argument("--mesh-scale", type=float, default=1.0, help="factor to metres of --mesh-paths files")
+        p.add_argument("--method", default=DEMO_METHOD)
+
+    p = sub.add_parser("call", help="call plan_packing or reset_scene and print the response as YAML")
+    p.add_argument("service", choices=("plan_packing", "reset_scene"))
+    add_case(p, 0)
+    p.add_argument("--time-budget", type=float, default=0.0, help="s for the whole plan (0: none)")
+    p.add_argument("--timeout", type=float, default=600.0, help="s to wait for the answer")
+    p.set_defaults(func=_ros_errors(cmd_call))
+
+    p = sub.add_parser("echo", help="print a topic's messages as YAML, like ros2 topic echo")
+    p.add_argument("topic", help="e.g. /packing/planned_placements, /packing/plan, /packing/box_heightmap")
+    p.add_argument("--count", type=int, default=0, help="stop after this many messages (0: until --timeout)")
+    p.add_argument("--timeout", type=float, default=0.0, help="s to listen (0: until Ctrl-C or --count)")
+    p.set_defaults(func=_ros_errors(cmd_echo))
+
+    p = sub.add_parser("bench-ros", help="plan one case in-process and over ROS, print both wall times")
+    add_case(p, 20)
+    p.add_argument("--repeats", type=int, default=1, help="alternating runs; medians are compared")
+    p.add_argument("--config", help="PackingConfig YAML for both sides")
+    p.set_defaults(func=_ros_errors(cmd_bench_ros), method="bbox-hm")
 
 
 def build_parser() -> argparse.ArgumentParser:
@@ -156,6 +263,7 @@ def build_parser() -> argparse.ArgumentParser:
     p.add_argument("--config")
     p.add_argument("--workers", type=int, default=2)
     p.set_defaults(func=cmd_demo)
+    _add_ros_parsers(sub)
     return parser
 
 

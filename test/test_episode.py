@@ -1,0 +1,165 @@
+"""Whole episodes: heuristics x simulator on small cases, the plan CLI and bad input."""
+import json
+from pathlib import Path
+
+import cv2
+import numpy as np
+import pytest
+import trimesh
+
+from packing_planner.box_heightmap import place_on_heightmap
+from packing_planner.cases import load_set, physics_ready
+from packing_planner.cli import main
+from packing_planner.episode import PolicyPlacer, case_heightmaps, run_episode
+from packing_planner.methods import make_method
+from packing_planner.planning import plan_case
+from packing_msgs_py.plan import PackingPlan
+from packing_sim.config import PackingConfig
+from packing_sim.object_model import ObjectInstance
+from packing_sim.object_sets import draw_case
+from packing_sim.simulator import PackingSimulator
+
+CONFIG = PackingConfig()
+BOX = CONFIG.box
+
+
+def write_objects(folder: Path) -> Path:
+    """Five usable meshes (boxes, a cylinder, an L) in a user folder."""
+    folder.mkdir(parents=True, exist_ok=True)
+    trimesh.creation.box(extents=(0.12, 0.08, 0.06)).export(folder / "brick.stl")
+    trimesh.creation.box(extents=(0.20, 0.10, 0.04)).export(folder / "tray.obj")
+    trimesh.creation.box(extents=(0.07, 0.07, 0.07)).export(folder / "cube.ply")
+    trimesh.creation.cylinder(radius=0.04, height=0.10, sections=24).export(folder / "can.stl")
+    leg = trimesh.creation.box(extents=(0.03, 0.09, 0.08))
+    leg.apply_translation((0.045, 0, 0.04))
+    foot = trimesh.creation.box(extents=(0.12, 0.09, 0.02))
+    foot.apply_translation((0, 0, 0.01))
+    (folder / "nested").mkdir(exist_ok=True)
+    trimesh.util.concatenate([leg, foot]).export(folder / "nested" / "ell.stl")
+    return folder
+
+
+@pytest.fixture(scope="module")
+def objects_dir(tmp_path_factory):
+    return write_objects(tmp_path_factory.mktemp("objects"))
+
+
+@pytest.fixture(scope="module")
+def small_case(objects_dir):
+    _pool, models = load_set(CONFIG, "all", objects_dir, progress=False)
+    assert len(models) == 5
+    return physics_ready(draw_case(models, 12, seed=3, cases=CONFIG.cases), CONFIG, progress=False)
+
+
+@pytest.mark.parametrize("method", ["random", "bbox-hm", "packit", "stable-hm"])
+def test_every_method_packs_a_small_case_legally(small_case, method):
+    result = plan_case(CONFIG, small_case, method, seed=3, set_name="all")
+    try:
+        plan = result.plan
+        assert plan.metrics.packed == sum(p.inside_box for p in plan.placements) == 12 - len(plan.unpacked)
+        assert plan.metrics.packed >= 10  # 12 small objects fit easily
+        for placement in plan.placements:
+            x, y, z = placement.position
+            assert 0 <= x <= BOX.length and 0 <= y <= BOX.width and 0 <= z <= BOX.height
+            assert placement.planning_time_s > 0
+        assert 0 < plan.metrics.compactness <= 1 and 0 < plan.metrics.pyramidality <= 1
+        packed_volume = sum(o.volume for o in small_case if o.instance_id not in plan.unpacked)
+        expected_c = packed_volume / (BOX.length * BOX.width * result.box_heightmap.max())
+        assert plan.metrics.compactness == pytest.approx(expected_c, rel=1e-6)
+    finally:
+        result.simulator.close()
+
+
+def test_plans_are_reproducible(small_case):
+    first, second = (plan_case(CONFIG, small_case, "stable-hm", seed=3, set_name="all") for _ in range(2))
+    for result in (first, second):
+        result.simulator.close()
+    assert [p.position for p in first.plan.placements] == [p.position for p in second.plan.placements]
+    assert [p.settled_position for p in first.plan.placements] == [p.settled_position for p in second.plan.placements]
+
+
+def test_scanned_and_analytic_heightmaps_agree_after_a_placement(small_case):
+    """After one HM placement of each object in an empty box, the scan matches the analytic update.
+
+    Tolerance: inside the analytic footprint eroded by one pixel, 99 % of the pixels agree
+    within 3 mm; over the union of both footprints (edges included, where a settling shift
+    under a pixel or partial edge pixels differ) at least 90 %.
+    """
+    heightmaps, _ = case_heightmaps(small_case[:5], CONFIG)
+    _sequence, policy = make_method("bbox-hm", CONFIG)
+    with PackingSimulator(BOX, CONFIG.sim) as simulator:
+        for instance in small_case[:5]:
+            simulator.reset()
+            empty = simulator.scan_heightmap()
+            choice = policy.choose(empty, heightmaps[instance.instance_id])
+            placer = PolicyPlacer(policy, heightmaps, BOX.pixel_size)
+            decision = placer.decide(empty, instance)
+            outcome = simulator.place(instance, decision.position, decision.quaternion)
+            assert outcome.stable
+            analytic = place_on_heightmap(empty, choice.heightmaps, choice.row, choice.col, choice.z)
+            scanned = simulator.scan_heightmap()
+            close = np.abs(analytic - scanned) <= 0.003
+            interior = cv2.erode((analytic > 0).astype(np.uint8), np.ones((3, 3), np.uint8)) > 0
+            union = (analytic > 0) | (scanned > 0)
+            assert close[interior].mean() >= 0.99, f"{instance.model.name}: {close[interior].mean():.3f} inside"
+            assert close[union].mean() >= 0.90, f"{instance.model.name}: {close[union].mean():.3f} with edges"
+
+
+def test_a_failing_placement_does_not_lose_the_rest_of_the_plan(small_case):
+    class FlakySimulator(PackingSimulator):
+        def place(self, instance, position, quaternion):
+            if instance.instance_id == small_case[0].instance_id:
+                raise RuntimeError("gripper fault")
+            return super().place(instance, position, quaternion)
+
+    sequence, policy = make_method("bbox-hm", CONFIG)
+    heightmaps, _ = case_heightmaps(small_case, CONFIG)
+    plan = PackingPlan("bbox-hm", "all", 3, len(small_case))
+    with FlakySimulator(BOX, CONFIG.sim) as simulator:
+        simulator.reset()
+        run_episode(small_case, sequence, PolicyPlacer(policy, heightmaps, BOX.pixel_size), simulator, CONFIG, plan)
+    failed = [s for s in plan.skipped if s["object_id"] == small_case[0].instance_id]
+    assert failed and "gripper fault" in failed[0]["reason"]
+    assert plan.metrics.packed >= 9
+
+
+def test_an_object_larger_than_the_free_space_is_skipped_not_fatal(objects_dir):
+    _pool, models = load_set(CONFIG, "all", objects_dir, progress=False)
+    tall = [ObjectInstance(i, models[0], 2.4) for i in range(8)]  # 2.4 x the brick: 29 x 19 x 14 cm
+    result = plan_case(CONFIG, physics_ready(tall, CONFIG, progress=False), "bbox-hm", 0, "all")
+    result.simulator.close()
+    assert 1 <= result.plan.metrics.packed < 8
+    assert all(s["reason"] == "no legal placement" for s in result.plan.skipped)
+
+
+def test_plan_cli_writes_json_and_png_and_reports_bad_meshes(tmp_path, objects_dir, capsys):
+    folder = tmp_path / "objects"
+    for path in objects_dir.rglob("*.*"):
+        target = folder / path.relative_to(objects_dir)
+        target.parent.mkdir(parents=True, exist_ok=True)
+        target.write_bytes(path.read_bytes())
+    (folder / "empty.stl").write_bytes(b"")
+    (folder / "garbage.obj").write_text("this is not a mesh\n")
+    trimesh.creation.box(extents=(0.5, 0.5, 0.5)).export(folder / "huge.stl")
+    code = main([
+        "plan", "--objects", str(folder), "--set", "all", "--items", "6", "--seed", "1", "--method", "bbox-hm",
+        "--json", str(tmp_path / "plan.json"), "--png", str(tmp_path / "plan.png"), "--workers", "1",
+    ])
+    out = capsys.readouterr()
+    assert code == 0, out.err
+    plan = json.loads((tmp_path / "plan.json").read_text())
+    assert len(plan["placements"]) == plan["metrics"]["packed"] == 6
+    first = plan["placements"][0]
+    assert set(first) >= {"object_id", "mesh_path", "scale", "position", "quaternion", "stable"}
+    assert abs(np.linalg.norm(first["quaternion"]) - 1) < 1e-9
+    assert (tmp_path / "plan.png").stat().st_size > 10_000
+    for name in ("empty.stl", "garbage.obj", "huge.stl"):
+        assert name in out.err
+
+
+def test_cli_errors_are_clear(tmp_path, capsys):
+    (tmp_path / "none").mkdir()
+    assert main(["plan", "--objects", str(tmp_path / "none"), "--set", "all"]) == 2
+    assert str(tmp_path / "none") in capsys.readouterr().err
+    assert main(["plan", "--method", "teleport"]) == 2
+    assert "unknown method 'teleport'" in capsys.readouterr().err
