@@ -42,9 +42,10 @@ heightmaps:
 heuristics:
   hm_resolution: 100
   hm_tie_break: 0.01
-  stable_contact_tolerance: 0.003
+  stable_contact_tolerance: 0.002
   stable_max_candidates: 300
   stable_min_support: 3
+  stable_min_tilt: 0.2      # rad of tilt before the centre of mass leaves the support
 cases:
   items: 50
   scale_min: 0.8

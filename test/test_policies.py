@@ -17,7 +17,9 @@ from packing_planner.policies.placement import (
 )
 from packing_planner.policies.placement_search import hm_candidates, local_landing_height, refine_coarse
 from packing_planner.policies.sequence import BoundingBoxSequence, VolumeSequence
-from packing_planner.policies.static_stability import is_statically_stable, support_margin
+import math
+
+from packing_planner.policies.static_stability import is_statically_stable, tipping_angle
 from packing_sim.config import BoxSpec
 
 BOX = BoxSpec()
@@ -123,7 +125,9 @@ def test_support_polygon_test_on_a_pillar():
     off = (55, 55)  # plate centre (75, 75): outside the pillar's top
     assert is_statically_stable(box, plate, centred, 0.10, PX, 0.003, 3)
     assert not is_statically_stable(box, plate, off, 0.10, PX, 0.003, 3)
-    assert support_margin(box, plate, centred, 0.10, PX, 0.003, 3) == pytest.approx(0.019, abs=0.002)
+    # margin 19 mm (pillar half-width 20 mm minus half a pixel) at a centre of mass 5 mm up
+    assert tipping_angle(box, plate, centred, 0.10, PX, 0.003, 3) == pytest.approx(math.atan2(0.019, 0.005), abs=0.02)
+    assert not is_statically_stable(box, plate, centred, 0.10, PX, 0.003, 3, min_tilt=1.4)
 
 
 def t_shaped_plate() -> OrientedHeightmaps:

@@ -123,9 +123,10 @@ class HeuristicConfig:
 
     hm_resolution: int = 100  # HM's own heightmap resolution (pixels along x)
     hm_tie_break: float = 0.01  # bottom-left term, per metre of x + y, in m^3 units
-    stable_contact_tolerance: float = 0.003  # a bottom pixel within this of the support touches it
+    stable_contact_tolerance: float = 0.002  # a bottom pixel within this of the support touches it
     stable_max_candidates: int = 300  # Stable HM checks at most this many HM-ranked candidates
     stable_min_support: int = 3  # contact pixels needed for a support polygon
+    stable_min_tilt: float = 0.2  # rad the object must tilt before its centre of mass leaves the support
 
 
 @dataclass(frozen=True)

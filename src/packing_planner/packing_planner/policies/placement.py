@@ -99,7 +99,8 @@ class StableHeightmapMinimization(HeightmapMinimization):
     """Stable HM: HM restricted to statically stable placements.
 
     Walks the HM ranking (at most `heuristics.stable_max_candidates`) and takes
-    the first placement whose centre of mass lies over its support polygon; when
+    the first placement whose centre of mass lies over its support polygon and
+    stays there for tilts up to `heuristics.stable_min_tilt`; when
     none of them is stable it falls back to plain HM's choice.
     """
 
@@ -123,6 +124,7 @@ class StableHeightmapMinimization(HeightmapMinimization):
                 self._box.pixel_size,
                 h.stable_contact_tolerance,
                 h.stable_min_support,
+                h.stable_min_tilt,
             ):
                 return choice
         return self._refine(box_heightmap, heightmaps, pooled, candidates, 0)
