@@ -286,7 +286,7 @@ def test_random_urdfs_are_the_first_that_pass_the_filters():
     excluded = (*PYBULLET_NAMED, "pybullet/random_urdfs/001")
     pool_config = PoolConfig(sources=("pybullet",), pybullet_random_urdfs=3, min_largest_side=0.10, excluded=excluded)
     expected = []
-    for source in pybullet_sources(12)[len(PYBULLET_NAMED):]:
+    for source in pybullet_sources(12, pool_config.random_urdf_scale)[len(PYBULLET_NAMED):]:
         model = analyse_mesh(source, pool_config, CONFIG.box, cache_dir())
         if source.name not in excluded and max(model.extents) >= 0.10 and len(expected) < 3:
             expected.append(source.name)

@@ -24,6 +24,8 @@
   <exec_depend>packing_sim</exec_depend>
 
   <exec_depend>packing_msgs_py</exec_depend>
+  <exec_depend>launch</exec_depend>
+  <exec_depend>launch_ros</exec_depend>
   <test_depend>python3-pytest</test_depend>
 
   <export>

@@ -12,3 +12,6 @@ geometry_msgs/Vector3 size      # m, bounding-box extents (x, y, z) of the scale
 # Six principal-view heightmaps, encoding 32FC1, values in metres (depth of the
 # surface seen from each side), in this order: front, rear, left, right, top, bottom.
 sensor_msgs/Image[] views
+# m, centre of mass of the scaled instance in its canonical frame (the worker needs it
+# for the static-stability test)
+geometry_msgs/Point center_of_mass

@@ -6,6 +6,7 @@ they describe the scaled instance in its canonical frame.
 """
 from __future__ import annotations
 
+import math
 from collections.abc import Iterable, Sequence
 from typing import Any
 
@@ -21,21 +22,29 @@ VIEW_NAMES = ("front", "rear", "left", "right", "top", "bottom")
 
 
 def object_views_to_msg(object_id: int, name: str, mesh_path: str, scale: float, volume: float,
-                        size: Sequence[float], views: np.ndarray,
-                        frame_id: str = "object") -> ObjectViews:
-    """An ObjectViews message; `views` is (6, rows, columns) in VIEW_NAMES order, metres."""
-    view_stack = np.asarray(views)
-    if view_stack.ndim != 3 or view_stack.shape[0] != len(VIEW_NAMES):
-        raise MessageValidationError(
-            f"views must be an array of shape ({len(VIEW_NAMES)}, rows, columns) in the order "
-            f"{', '.join(VIEW_NAMES)}; got shape {view_stack.shape}")
+                        size: Sequence[float], views: np.ndarray | None,
+                        frame_id: str = "object",
+                        center_of_mass: Sequence[float] = (0.0, 0.0, 0.0)) -> ObjectViews:
+    """An ObjectViews message; `views` is (6, rows, columns) in VIEW_NAMES order, metres, or
+    None for an entry without views; `center_of_mass` of the scaled instance, canonical frame."""
     msg = ObjectViews()
+    com = [float(v) for v in center_of_mass]
+    if len(com) != 3 or not all(math.isfinite(v) for v in com):
+        raise MessageValidationError(f"center_of_mass must be 3 finite numbers, got {list(center_of_mass)}")
+    msg.center_of_mass.x, msg.center_of_mass.y, msg.center_of_mass.z = com
     msg.object_id = _checks.uint32(object_id, "object_id")
     msg.name = name
     msg.mesh_path = mesh_path
     msg.scale = _checks.positive_float(scale, "scale")
     msg.volume = _checks.positive_float(volume, "volume")
     msg.size.x, msg.size.y, msg.size.z = _extents(size)
+    if views is None:
+        return msg
+    view_stack = np.asarray(views)
+    if view_stack.ndim != 3 or view_stack.shape[0] != len(VIEW_NAMES):
+        raise MessageValidationError(
+            f"views must be an array of shape ({len(VIEW_NAMES)}, rows, columns) in the order "
+            f"{', '.join(VIEW_NAMES)}; got shape {view_stack.shape}")
     msg.views = [heightmap_to_image(view, frame_id) for view in view_stack]
     return msg
 
@@ -61,6 +70,7 @@ def msg_to_object_views(msg: ObjectViews) -> dict[str, Any]:
         "scale": _checks.positive_float(msg.scale, "scale"),
         "volume": _checks.positive_float(msg.volume, "volume"),
         "size": np.array(_extents((msg.size.x, msg.size.y, msg.size.z))),
+        "center_of_mass": np.array([msg.center_of_mass.x, msg.center_of_mass.y, msg.center_of_mass.z]),
         "views": np.stack(views),
     }
 

@@ -16,11 +16,10 @@ from packing_sim.object_model import MeshError
 from packing_sim.mesh_sources import ObjectSourceError
 
 from packing_sim.config import ConfigError, PackingConfig, load_config
-from .methods import UnknownMethodError, method_parts
+from .methods import BEST_HEURISTIC, UnknownMethodError, method_parts
 
 LOG = logging.getLogger("packing")
 DEFAULT_METHODS = "random,bbox-hm,packit,stable-hm"
-DEMO_METHOD = "stable-hm"
 
 
 def _config(args: argparse.Namespace) -> PackingConfig:
@@ -115,12 +114,11 @@ def cmd_bench_kernels(args: argparse.Namespace) -> int:
 
 
 def cmd_demo(args: argparse.Namespace) -> int:
-    out = Path(args.out)
-    plan_args = argparse.Namespace(
-        config=args.config, objects=None, mesh_scale=1.0, workers=args.workers, resolution=None,
-        set="easy", items=50, seed=0, method=DEMO_METHOD, json=str(out / "plan.json"), png=str(out / "plan.png"),
-    )
-    return cmd_plan(plan_args)
+    """Bring the nodes up, call /plan_packing, echo the placements, write plan.json and plan.png."""
+    from .ros_demo import run_ros_demo
+
+    run_ros_demo(args.out, items=args.items, seed=args.seed, method=args.method, config_file=args.config)
+    return 0
 
 
 def _ros_errors(command):
@@ -199,7 +197,7 @@ def _add_ros_parsers(sub) -> None:
         p.add_argument("--objects", nargs="+", metavar="NAME", help="pool model names, e.g. ycb/024_bowl")
         p.add_argument("--mesh-paths", nargs="+", metavar="PATH", help="mesh files to pack instead of pool objects")
         p.add_argument("--mesh-scale", type=float, default=1.0, help="factor to metres of --mesh-paths files")
-        p.add_argument("--method", default=DEMO_METHOD)
+        p.add_argument("--method", default=BEST_HEURISTIC)
 
     p = sub.add_parser("call", help="call plan_packing or reset_scene and print the response as YAML")
     p.add_argument("service", choices=("plan_packing", "reset_scene"))
@@ -235,7 +233,7 @@ def build_parser() -> argparse.ArgumentParser:
     p.add_argument("--set", default="easy", choices=("easy", "hard", "all"))
     p.add_argument("--items", type=int, default=50)
     p.add_argument("--seed", type=int, default=0)
-    p.add_argument("--method", default=DEMO_METHOD)
+    p.add_argument("--method", default=BEST_HEURISTIC)
     p.add_argument("--json", default="plan.json")
     p.add_argument("--png", default="plan.png")
     _add_common(p)
@@ -258,11 +256,13 @@ def build_parser() -> argparse.ArgumentParser:
     p.add_argument("--resolution", type=int, choices=(100, 200, 400))
     p.set_defaults(func=cmd_bench_kernels)
 
-    p = sub.add_parser("demo", help="plan one 50-object easy case with the best heuristic")
+    p = sub.add_parser("demo", help="over ROS: plan one 50-object easy case with the best heuristic")
     p.add_argument("--out", default="out/demo")
     p.add_argument("--config")
-    p.add_argument("--workers", type=int, default=2)
-    p.set_defaults(func=cmd_demo)
+    p.add_argument("--items", type=int, default=50)
+    p.add_argument("--seed", type=int, default=0)
+    p.add_argument("--method", default=BEST_HEURISTIC)
+    p.set_defaults(func=_ros_errors(cmd_demo))
     _add_ros_parsers(sub)
     return parser
 

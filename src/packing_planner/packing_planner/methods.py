@@ -35,6 +35,8 @@ PLACEMENTS: dict[str, Callable[[PackingConfig, int], PlacementPolicy]] = {
     "packit": lambda config, seed: PackItPlacement(config.box),
 }
 
+BEST_HEURISTIC = "stable-hm"  # the demo's and the nodes' default method (highest J in the benchmark)
+
 METHODS: dict[str, tuple[str, str]] = {
     "random": ("random", "random"),
     "bbox-hm": ("bbox", "hm"),

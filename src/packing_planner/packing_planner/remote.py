@@ -1,0 +1,201 @@
+"""ROS service clients behind the episode's Placer and EpisodeSimulator protocols.
+
+The manager runs the same `run_episode` loop as `packing plan`, with placement
+decided by worker_node (/packing/plan_placement) and physics done by sim_node
+(/packing/apply_placement). Every call has a timeout; a node that does not
+answer raises RemoteCallError naming it, and after a failed physics call every
+later decision fails fast, so the episode ends instead of waiting on a dead node.
+Poses are box-frame poses (origin at the inner bottom corner, z up) of an
+object's canonical origin; heightmaps are float32 metres.
+"""
+from __future__ import annotations
+
+import math
+import threading
+import time
+from typing import Any
+
+import numpy as np
+from packing_msgs.msg import ObjectViews, Placement
+from packing_msgs.srv import ApplyPlacement, PlanPlacement
+
+from packing_msgs_py import MessageValidationError, heightmap_to_image, image_to_heightmap, msg_to_pose, pose_to_msg
+from packing_sim.object_model import ObjectInstance, ObjectModel
+from packing_sim.pose_math import rotation_angle_between
+from packing_sim.simulator import PlacementOutcome
+
+from .episode import PlacementDecision
+
+
+class RemoteCallError(RuntimeError):
+    """A node did not answer a service call in time (not running, crashed or stuck)."""
+
+
+class RemoteRequestError(RuntimeError):
+    """A node answered a service call with success=false; the text is its message."""
+
+
+class ServiceCaller:
+    """One service client with a timeout; call() from an executor thread while the node spins."""
+
+    def __init__(self, node: Any, service_type: Any, service_name: str, node_name: str, timeout: float,
+                 callback_group: Any = None) -> None:
+        self.client = node.create_client(service_type, service_name, callback_group=callback_group)
+        self.service_name = service_name
+        self.node_name = node_name
+        self.timeout = timeout
+        self.calls = 0  # answered calls, and the wall seconds they took (see time_report)
+        self.seconds = 0.0
+
+    def call(self, request: Any, timeout: float | None = None) -> Any:
+        """The response, or RemoteCallError when the service is missing or silent for `timeout` s."""
+        timeout = self.timeout if timeout is None else timeout
+        if not self.client.service_is_ready() and not self.client.wait_for_service(timeout_sec=timeout):
+            raise RemoteCallError(
+                f"{self.node_name} is not running: {self.service_name} was not available within {timeout:g} s"
+            )
+        answered = threading.Event()
+        start = time.perf_counter()
+        future = self.client.call_async(request)
+        future.add_done_callback(lambda _: answered.set())
+        if not answered.wait(timeout):
+            self.client.remove_pending_request(future)
+            raise RemoteCallError(
+                f"{self.node_name} did not answer {self.service_name} within {timeout:g} s "
+                "(call_timeout); it may have crashed or be stuck"
+            )
+        if future.exception() is not None:
+            raise RemoteCallError(f"{self.service_name} call to {self.node_name} failed: {future.exception()}")
+        self.calls += 1
+        self.seconds += time.perf_counter() - start
+        return future.result()
+
+    def reset_statistics(self) -> None:
+        self.calls, self.seconds = 0, 0.0
+
+    def time_report(self) -> str:
+        """E.g. "/packing/plan_placement 3.10 s over 25 calls" (since reset_statistics)."""
+        return f"{self.service_name} {self.seconds:.2f} s over {self.calls} calls"
+
+
+def catalog_instance(msg: ObjectViews) -> ObjectInstance:
+    """The ObjectInstance an ObjectViews message describes (no collision file: sim_node owns physics).
+
+    The model's shape measures the catalog does not carry (convexity, difficulty)
+    are NaN and "unknown"; sequence and placement policies do not read them.
+    """
+    scale = _positive(msg.scale, "scale")
+    volume = _positive(msg.volume, "volume")
+    size = np.array([_positive(v, f"size.{axis}") for axis, v in zip("xyz", (msg.size.x, msg.size.y, msg.size.z))])
+    com = np.array([msg.center_of_mass.x, msg.center_of_mass.y, msg.center_of_mass.z], dtype=float)
+    if not np.all(np.isfinite(com)):
+        raise MessageValidationError(f"object {msg.object_id}: center_of_mass must be finite, got {com.tolist()}")
+    if not msg.mesh_path:
+        raise MessageValidationError(f"object {msg.object_id}: mesh_path is empty")
+    extents = size / scale
+    model = ObjectModel(
+        name=msg.name or msg.mesh_path,
+        source_path="",
+        mesh_path=msg.mesh_path,
+        collision_path="",
+        volume=volume / scale**3,
+        extents=tuple(float(v) for v in extents),
+        center_of_mass=tuple(float(v) for v in com / scale),
+        bbox_fill=float(volume / np.prod(size)),
+        convexity=math.nan,
+        thinness=float(extents.min() / extents.max()),
+        watertight=False,
+        difficulty="unknown",
+    )
+    return ObjectInstance(int(msg.object_id), model, scale)
+
+
+def without_views(msg: ObjectViews) -> ObjectViews:
+    """A copy of a catalog entry without its views (the worker reads the mesh, not the views)."""
+    return ObjectViews(
+        object_id=msg.object_id, name=msg.name, mesh_path=msg.mesh_path, scale=msg.scale, volume=msg.volume,
+        size=msg.size, center_of_mass=msg.center_of_mass,
+    )
+
+
+def _positive(value: float, what: str) -> float:
+    number = float(value)
+    if not (math.isfinite(number) and number > 0):
+        raise MessageValidationError(f"{what} must be a positive number, got {value!r}")
+    return number
+
+
+class RemotePlacer:
+    """Placer: asks worker_node for each decision, sending the object's catalog entry."""
+
+    def __init__(self, worker: ServiceCaller, objects: dict[int, ObjectViews], placement_policy: str, seed: int,
+                 episode_id: str, link: RemoteSimulator) -> None:
+        self.worker = worker
+        self.objects = objects
+        self.placement_policy = placement_policy
+        self.seed = seed
+        self.episode_id = episode_id
+        self.link = link
+
+    def decide(self, box_heightmap: np.ndarray, instance: ObjectInstance) -> PlacementDecision | None:
+        self.link.raise_if_broken()
+        request = PlanPlacement.Request()
+        request.box_heightmap = heightmap_to_image(box_heightmap)
+        request.object = without_views(self.objects[instance.instance_id])
+        request.placement_policy = self.placement_policy
+        request.seed = self.seed
+        request.episode_id = self.episode_id
+        response = self.worker.call(request)
+        if not response.success:
+            raise RemoteRequestError(f"worker_node: {response.message}")
+        if not response.found:
+            return None
+        placement = response.placement
+        position, quaternion = msg_to_pose(placement.pose)
+        return PlacementDecision(position, quaternion, int(placement.orientation_index), float(placement.score))
+
+
+class RemoteSimulator:
+    """EpisodeSimulator: physics by sim_node; scan_heightmap gives the heightmap of its last answer."""
+
+    def __init__(self, sim: ServiceCaller, box_heightmap: np.ndarray, objects: dict[int, ObjectViews]) -> None:
+        self.sim = sim
+        self.objects = objects
+        self._box_heightmap = box_heightmap
+        self.failure: RemoteCallError | None = None
+
+    def place(self, instance: ObjectInstance, position: np.ndarray, quaternion) -> PlacementOutcome:
+        self.raise_if_broken()
+        catalog_entry = self.objects[instance.instance_id]
+        request = ApplyPlacement.Request()
+        request.placement = Placement(
+            object_id=instance.instance_id, object_name=catalog_entry.name, mesh_path=catalog_entry.mesh_path,
+            scale=catalog_entry.scale, pose=pose_to_msg(position, quaternion),
+        )
+        try:
+            response = self.sim.call(request)
+        except RemoteCallError as err:
+            self.failure = err
+            raise
+        if not response.success:
+            raise RemoteRequestError(f"sim_node: {response.message}")
+        self._box_heightmap = image_to_heightmap(response.box_heightmap)
+        settled_position, settled_quaternion = msg_to_pose(response.result.settled_pose)
+        planned_position, planned_quaternion = msg_to_pose(request.placement.pose)
+        return PlacementOutcome(
+            settled_position=settled_position,
+            settled_quaternion=np.asarray(settled_quaternion),
+            position_error=float(np.linalg.norm(settled_position - planned_position)),
+            angle_error=rotation_angle_between(planned_quaternion, settled_quaternion),
+            stable=bool(response.result.stable),
+            inside_box=bool(response.result.inside_box),
+            settle_time=float(response.settle_time),
+        )
+
+    def scan_heightmap(self) -> np.ndarray:
+        return self._box_heightmap
+
+    def raise_if_broken(self) -> None:
+        """Re-raise the error of a failed sim_node call: the scene is unknown from then on."""
+        if self.failure is not None:
+            raise self.failure

@@ -1,0 +1,201 @@
+"""worker_node: the placement policy behind a ROS service.
+
+Service
+  /packing/plan_placement  packing_msgs/srv/PlanPlacement: the box heightmap and one
+                           object (its catalog entry) in, a box-frame pose of the
+                           object's canonical origin out (origin at the inner bottom
+                           corner of the box, z up), or found=false when it fits nowhere
+Parameters
+  config_file and every PackingConfig field (see packing_sim.ros_config);
+  placement_policy (hm | stable-hm | packit | random): used when a request names none;
+  heightmap_cache_size: objects whose per-orientation heightmaps are kept (LRU);
+  worker_checkpoint: learned worker weights; unused until the learned policy exists.
+"""
+from __future__ import annotations
+
+import faulthandler
+import logging
+import sys
+import time
+import traceback
+from collections import OrderedDict
+
+import numpy as np
+import rclpy
+from packing_msgs.msg import Placement
+from packing_msgs.srv import PlanPlacement
+from rclpy.executors import ExternalShutdownException, MultiThreadedExecutor
+from rclpy.node import Node
+
+from packing_msgs_py import MessageValidationError, image_to_heightmap, pose_to_msg
+from packing_sim.config import ConfigError, PackingConfig
+from packing_sim.object_model import ObjectInstance
+from packing_sim.object_views import ObjectHeightmapError
+from packing_sim.ros_config import declare_config_parameters, declare_node_parameter
+
+from .box_heightmap import HeightmapError, validate_heightmap
+from .episode import PlacementDecision, PolicyPlacer
+from .methods import PLACEMENTS
+from .object_heightmaps import OrientedHeightmaps, oriented_heightmaps
+from .orientations import orientation_set
+from .policies.base import PlacementPolicy
+from .remote import catalog_instance
+
+EPISODE_POLICIES = 16  # (episode, policy, seed) instances kept, so random draws continue per episode
+
+
+class PlacementRequestError(ValueError):
+    """A placement request is malformed (heightmap, object or policy name)."""
+
+
+class PlacementWorker:
+    """The ROS-free work of worker_node: cached object heightmaps and policy instances."""
+
+    def __init__(self, config: PackingConfig, default_policy: str, cache_size: int = 200) -> None:
+        self.config = config
+        self.default_policy = _known_policy(default_policy)
+        self.cache_size = max(1, cache_size)
+        self._orientations = orientation_set(config.orientations)
+        self._heightmaps: OrderedDict[tuple[str, float], list[OrientedHeightmaps]] = OrderedDict()
+        self._policies: OrderedDict[tuple[str, str, int], PlacementPolicy] = OrderedDict()
+
+    def decide(
+        self, box_heightmap: np.ndarray, instance: ObjectInstance, center_of_mass: np.ndarray, policy_name: str,
+        seed: int, episode_id: str,
+    ) -> PlacementDecision | None:
+        """The policy's placement of `instance` on a validated box heightmap (None: nowhere legal).
+
+        center_of_mass: of the scaled instance, canonical frame, as the catalog gives it.
+        """
+        policy = self.policy(policy_name or self.default_policy, seed, episode_id)
+        maps = {instance.instance_id: self.heightmaps(instance, center_of_mass)}
+        return PolicyPlacer(policy, maps, self.config.box.pixel_size).decide(box_heightmap, instance)
+
+    def box_heightmap(self, image) -> np.ndarray:
+        """The request's box heightmap, checked against the configured box (shape, NaN, range)."""
+        box = self.config.box
+        try:
+            heightmap = image_to_heightmap(image, expected_shape=box.shape)
+            return validate_heightmap(heightmap, box.shape, box.height)
+        except (MessageValidationError, HeightmapError) as err:
+            raise PlacementRequestError(f"box_heightmap: {err}") from err
+
+    def heightmaps(self, instance: ObjectInstance, center_of_mass: np.ndarray) -> list[OrientedHeightmaps]:
+        """Per-orientation heightmaps of an instance, computed once per (mesh_path, scale)."""
+        key = (instance.model.mesh_path, instance.scale)
+        if key in self._heightmaps:
+            self._heightmaps.move_to_end(key)
+            return self._heightmaps[key]
+        try:
+            mesh = instance.scaled_mesh()
+        except (OSError, ValueError) as err:
+            raise PlacementRequestError(f"cannot load mesh_path {instance.model.mesh_path!r}: {err}") from err
+        maps = oriented_heightmaps(
+            mesh, self._orientations, self.config.box.pixel_size, self.config.heightmaps.height_quantum,
+            center_of_mass,
+        )
+        self._heightmaps[key] = maps
+        if len(self._heightmaps) > self.cache_size:
+            self._heightmaps.popitem(last=False)
+        return maps
+
+    def policy(self, name: str, seed: int, episode_id: str) -> PlacementPolicy:
+        """The policy instance of (episode_id, name, seed); episode_id "" is the long-lived one."""
+        key = (episode_id, _known_policy(name), seed)
+        if key in self._policies:
+            self._policies.move_to_end(key)
+        else:
+            self._policies[key] = PLACEMENTS[name](self.config, seed)
+            if len(self._policies) > EPISODE_POLICIES:
+                self._policies.popitem(last=False)
+        return self._policies[key]
+
+
+def _known_policy(name: str) -> str:
+    if name not in PLACEMENTS:
+        raise PlacementRequestError(f"unknown placement policy {name!r}; use one of {', '.join(PLACEMENTS)}")
+    return name
+
+
+class WorkerNode(Node):
+    """ROS front of PlacementWorker (see the module docstring)."""
+
+    def __init__(self) -> None:
+        super().__init__("worker_node")
+        config = declare_config_parameters(self)
+        policy = declare_node_parameter(
+            self, "placement_policy", "hm", f"placement policy when a request names none: {', '.join(PLACEMENTS)}"
+        )
+        cache_size = declare_node_parameter(
+            self, "heightmap_cache_size", 200, "objects whose per-orientation heightmaps are cached (LRU)"
+        )
+        declare_node_parameter(
+            self, "worker_checkpoint", "", "learned worker weights; unused until the learned policy exists"
+        )
+        self.worker = PlacementWorker(config, policy, cache_size)
+        self.create_service(PlanPlacement, "/packing/plan_placement", self.on_plan_placement)
+        self.get_logger().info(f"ready: /packing/plan_placement (default policy {policy})")
+
+    def on_plan_placement(
+        self, request: PlanPlacement.Request, response: PlanPlacement.Response
+    ) -> PlanPlacement.Response:
+        start = time.perf_counter()
+        try:
+            box_heightmap = self.worker.box_heightmap(request.box_heightmap)
+            instance = catalog_instance(request.object)
+            com = request.object.center_of_mass
+            decision = self.worker.decide(
+                box_heightmap, instance, np.array([com.x, com.y, com.z]), request.placement_policy,
+                int(request.seed), request.episode_id,
+            )
+        except (PlacementRequestError, MessageValidationError, ObjectHeightmapError) as err:
+            return self._failed(response, f"plan_placement: {err}")
+        except Exception as err:  # noqa: BLE001 - a service must answer, never die
+            self.get_logger().error(traceback.format_exc())
+            return self._failed(response, f"plan_placement: internal error ({type(err).__name__}: {err})")
+        response.success = True
+        response.found = decision is not None
+        if decision is None:
+            response.message = f"object {instance.instance_id} fits nowhere legal"
+            return response
+        response.placement = Placement(
+            object_id=instance.instance_id, object_name=request.object.name, mesh_path=instance.model.mesh_path,
+            scale=instance.scale, pose=pose_to_msg(decision.position, decision.quaternion),
+            orientation_index=decision.orientation_index, score=decision.score,
+            planning_time=time.perf_counter() - start,
+        )
+        response.message = "placed"
+        return response
+
+    def _failed(self, response: PlanPlacement.Response, message: str) -> PlanPlacement.Response:
+        self.get_logger().warning(message)
+        response.success = False
+        response.message = message
+        return response
+
+
+def main(args: list[str] | None = None) -> None:
+    """Run worker_node until SIGINT/SIGTERM."""
+    faulthandler.enable()  # a crash in native code prints the Python stack to stderr (see packing bringup)
+    logging.basicConfig(level=logging.WARNING)
+    rclpy.init(args=args)
+    executor = MultiThreadedExecutor()
+    node = None
+    try:
+        node = WorkerNode()
+        executor.add_node(node)
+        executor.spin()
+    except (KeyboardInterrupt, ExternalShutdownException):
+        pass
+    except (ConfigError, PlacementRequestError) as err:
+        print(f"worker_node: error: {err}", file=sys.stderr, flush=True)
+        raise SystemExit(2) from err
+    finally:
+        executor.shutdown()
+        if node is not None:
+            node.destroy_node()
+        rclpy.try_shutdown()
+
+
+if __name__ == "__main__":
+    main()

@@ -1,0 +1,464 @@
+"""The ROS node suite as real processes on loopback DDS: plans equal `packing plan`'s, malformed
+requests are answered with success=false and the nodes go on, a dead worker gives an error in time.
+
+Each bringup gets its own ROS_DOMAIN_ID; the nodes run this working tree (`python -m`, PYTHONPATH).
+Needs the generated packing_msgs package: run `scripts/build_interfaces.sh .venv` first.
+"""
+from __future__ import annotations
+
+import io
+import math
+import os
+import signal
+import sys
+import threading
+import time
+from pathlib import Path
+
+import numpy as np
+import pytest
+import trimesh
+import yaml
+
+pytest.importorskip("packing_msgs", reason="packing_msgs is not built; run scripts/build_interfaces.sh .venv")
+
+from packing_msgs.msg import Placement  # noqa: E402
+from packing_msgs.srv import ApplyPlacement, PlanPacking, PlanPlacement, ResetScene, SelectObject  # noqa: E402
+from rcl_interfaces.srv import GetParameters  # noqa: E402
+
+from packing_msgs_py import heightmap_to_image  # noqa: E402
+from packing_planner.bringup import Bringup  # noqa: E402
+from packing_planner.planning import plan_case  # noqa: E402
+from packing_planner.remote import without_views  # noqa: E402
+from packing_planner.ros_cli import ClientSession, RosCliError, call_service, echo_topic, spec_request  # noqa: E402
+from packing_sim.case_spec import CaseSpec, build_case  # noqa: E402
+from packing_sim.config import ConfigError, PackingConfig  # noqa: E402
+from packing_sim.ros_config import flatten_config, unflatten_config  # noqa: E402
+
+ROOT = Path(__file__).resolve().parents[1]
+SOURCE_PATH = os.pathsep.join(str(ROOT / "src" / package) for package in ("packing_sim", "packing_planner",
+                                                                           "packing_msgs_py"))
+# A small pool (8 pybullet objects, none "easy") so that set requests stay cheap on a cold cache.
+NODE_PARAMETERS = {
+    "pool.sources": "[pybullet]",
+    "pool.pybullet_random_urdfs": "0",
+    "pool.easy_min_bbox_fill": "2.0",
+    "call_timeout": "30.0",
+}
+IN_PROCESS_CONFIG = unflatten_config(
+    {**flatten_config(PackingConfig()), "pool.sources": ["pybullet"], "pool.pybullet_random_urdfs": 0,
+     "pool.easy_min_bbox_fill": 2.0})
+SHAPES = {  # name -> mesh, sizes in metres
+    "brick.stl": trimesh.creation.box(extents=(0.12, 0.08, 0.05)),
+    "slab.stl": trimesh.creation.box(extents=(0.16, 0.10, 0.03)),
+    "cube.obj": trimesh.creation.box(extents=(0.07, 0.07, 0.07)),
+    "can.obj": trimesh.creation.cylinder(radius=0.035, height=0.11, sections=24),
+    "puck.stl": trimesh.creation.cylinder(radius=0.05, height=0.04, sections=24),
+    "bar.ply": trimesh.creation.box(extents=(0.18, 0.04, 0.04)),
+}
+BOX_SHAPE = PackingConfig().box.shape
+
+
+def domain_id(offset: int) -> int:
+    """A ROS domain of this test process (1..232 are valid on Linux)."""
+    return 1 + (os.getpid() * 2 + offset) % 232
+
+
+def node_env(domain: int) -> dict[str, str]:
+    env = dict(os.environ)
+    env["PYTHONPATH"] = os.pathsep.join(filter(None, [SOURCE_PATH, env.get("PYTHONPATH")]))
+    env["ROS_DOMAIN_ID"] = str(domain)
+    env["ROS_AUTOMATIC_DISCOVERY_RANGE"] = "LOCALHOST"
+    return env
+
+
+class Suite:
+    """A running bringup with a client session on its domain."""
+
+    def __init__(self, bringup: Bringup, session: ClientSession, domain: int, mesh_paths: list[str]) -> None:
+        self.bringup = bringup
+        self.session = session
+        self.domain = domain
+        self.mesh_paths = mesh_paths
+
+    def call(self, service_type, name: str, request, timeout: float = 120.0):
+        return self.session.call(service_type, name, request, timeout)
+
+    def reset(self, mesh_paths) -> ResetScene.Response:
+        response = self.call(ResetScene, "/packing/reset_scene", ResetScene.Request(mesh_paths=list(mesh_paths)))
+        assert response.success, response.message
+        return response
+
+    def logs(self) -> str:
+        return "\n".join(f"[{name}] {line}" for name, running in self.bringup.processes.items()
+                         for line in running.stderr_tail)
+
+
+def start_suite(domain: int, mesh_paths: list[str], parameters: dict[str, str]) -> Suite:
+    bringup = Bringup(parameters=parameters, env=node_env(domain))
+    bringup.start()
+    try:
+        bringup.wait_ready(timeout=120.0)
+    except BaseException:
+        bringup.stop()
+        raise
+    return Suite(bringup, ClientSession(f"test_client_{os.getpid()}_{domain}", domain_id=domain), domain, mesh_paths)
+
+
+@pytest.fixture(scope="module")
+def mesh_paths(tmp_path_factory) -> list[str]:
+    folder = tmp_path_factory.mktemp("ros-meshes")
+    for name, mesh in SHAPES.items():
+        mesh.export(folder / name)
+    return [str(folder / name) for name in SHAPES]
+
+
+@pytest.fixture(scope="module")
+def suite(mesh_paths):
+    running = start_suite(domain_id(0), mesh_paths, NODE_PARAMETERS)
+    yield running
+    running.session.close()
+    codes = running.bringup.stop()
+    assert codes == {"sim_node": 0, "worker_node": 0, "manager_node": 0}, running.logs()
+
+
+def box_image(heightmap=None, **fields):
+    image = heightmap_to_image(np.zeros(BOX_SHAPE, np.float32) if heightmap is None else heightmap)
+    for name, value in fields.items():
+        setattr(image, name, value)
+    return image
+
+
+def nan_heightmap():
+    heightmap = np.zeros(BOX_SHAPE, np.float32)
+    heightmap[3, 4] = np.nan
+    image = heightmap_to_image(np.zeros(BOX_SHAPE, np.float32))
+    image.data = heightmap.tobytes()
+    return image
+
+
+MALFORMED_HEIGHTMAPS = {
+    "wrong encoding": (lambda: box_image(encoding="rgb8"), "encoding 'rgb8'"),
+    "wrong size": (lambda: heightmap_to_image(np.zeros((100, 100), np.float32)), "100 x 100 pixels"),
+    "NaN": (nan_heightmap, "1 NaN"),
+    "truncated data": (lambda: box_image(height=BOX_SHAPE[0], step=BOX_SHAPE[1] * 4 + 8), "step x height"),
+    "above the lid": (lambda: heightmap_to_image(np.full(BOX_SHAPE, 2.0, np.float32)), "above 0.3 m"),
+}
+
+
+# --- parameters <-> PackingConfig (no ROS needed) ---------------------------------------------------
+
+
+def test_config_flattens_to_one_parameter_per_field_and_back():
+    config = PackingConfig()
+    flat = flatten_config(config)
+    assert {"box.resolution", "sim.position_tolerance", "heuristics.hm_resolution", "objective.alpha",
+            "pool.sources", "orientations.yaw_interval", "top_k"} <= set(flat)
+    assert flat["pool.sources"] == list(config.pool.sources)
+    assert unflatten_config(flat) == config
+
+
+def test_parameter_overrides_change_single_fields_and_bad_ones_are_rejected():
+    config = unflatten_config({"box.resolution": 100, "objective.alpha": 1, "pool.excluded": ["ycb/011_banana"]})
+    assert config.box.resolution == 100 and config.box.length == PackingConfig().box.length
+    assert config.objective.alpha == 1.0 and isinstance(config.objective.alpha, float)
+    assert config.pool.excluded == ("ycb/011_banana",)
+    with pytest.raises(ConfigError, match="unknown key"):
+        unflatten_config({"box.colour": "red"})
+    with pytest.raises(ConfigError, match="must be a number"):
+        unflatten_config({"objective.alpha": "high"})
+    with pytest.raises(ConfigError, match="not a section"):
+        unflatten_config({"top_k": 5, "top_k.inner": 1})
+
+
+# --- the running suite ------------------------------------------------------------------------------
+
+
+def test_nodes_declare_config_fields_as_parameters_with_overrides(suite):
+    request = GetParameters.Request(names=["pool.sources", "box.resolution", "call_timeout"])
+    response = suite.call(GetParameters, "/manager_node/get_parameters", request)
+    sources, resolution, timeout = response.values
+    assert list(sources.string_array_value) == ["pybullet"]
+    assert resolution.integer_value == PackingConfig().box.resolution
+    assert timeout.double_value == 30.0
+
+
+@pytest.mark.parametrize(("method", "items", "seed"), [("stable-hm", 0, 0), ("random", 7, 3), ("packit", 0, 1)])
+def test_plan_packing_gives_the_placements_of_the_in_process_plan(suite, method, items, seed):
+    spec = CaseSpec(mesh_paths=tuple(suite.mesh_paths), items=items, seed=seed)
+    echoed, plans = [], []
+    placements_sub = suite.session.subscribe("/packing/planned_placements", echoed.append)
+    plan_sub = suite.session.subscribe("/packing/plan", plans.append)
+    request = spec_request(PlanPacking, spec)
+    request.method = method
+    response = suite.call(PlanPacking, "/plan_packing", request, timeout=300.0)
+    assert response.success, response.message
+
+    case, _ = build_case(IN_PROCESS_CONFIG, spec)
+    expected = plan_case(IN_PROCESS_CONFIG, case, method, seed, "meshes")
+    expected.simulator.close()
+    planned = expected.plan.placements
+    assert len(planned) >= 4
+    assert [m.object_id for m in response.placements] == [p.object_id for p in planned]
+    for placement, msg in zip(planned, response.placements):
+        assert pose_values(msg.pose) == pytest.approx((*placement.position, *placement.quaternion), abs=1e-9)
+        assert pose_values(msg.settled_pose) == pytest.approx(
+            (*placement.settled_position, *placement.settled_quaternion), abs=1e-9)
+        assert (msg.orientation_index, msg.stable, msg.inside_box) == (
+            placement.orientation_index, placement.stable, placement.inside_box)
+    assert list(response.unpacked) == expected.plan.unpacked
+    assert response.metrics.packed == expected.plan.metrics.packed
+
+    wait_until(lambda: len(echoed) == len(planned) and plans and len(plans[-1].placements) == len(planned))
+    assert [m.object_id for m in echoed] == [p.object_id for p in planned]
+    assert plans[-1].header.frame_id == "box"
+    suite.session.node.destroy_subscription(placements_sub)
+    suite.session.node.destroy_subscription(plan_sub)
+
+
+def test_markers_show_the_box_and_each_packed_object_as_its_mesh(suite):
+    request = spec_request(PlanPacking, CaseSpec(mesh_paths=tuple(suite.mesh_paths[:2])))
+    request.method = "bbox-hm"
+    response = suite.call(PlanPacking, "/plan_packing", request)
+    assert response.success, response.message
+    markers = []
+    subscription = suite.session.subscribe("/packing/markers", markers.append)
+    wait_until(lambda: markers)
+    by_namespace = {}
+    for marker in markers[-1].markers:
+        by_namespace.setdefault(marker.ns, []).append(marker)
+    (edges,) = by_namespace["box"]
+    assert len(edges.points) == 24  # 12 edges of the box
+    meshes = by_namespace["objects"]
+    assert sorted(m.id for m in meshes) == sorted(p.object_id for p in response.placements if p.inside_box)
+    assert all(m.mesh_resource.startswith("file://") and Path(m.mesh_resource[7:]).is_file() for m in meshes)
+    assert all(m.header.frame_id == "box" for m in markers[-1].markers)
+    suite.session.node.destroy_subscription(subscription)
+
+
+def test_reset_scene_publishes_the_catalog_with_views_and_the_empty_box(suite):
+    response = suite.reset(suite.mesh_paths[:3])
+    objects = response.catalog.objects
+    assert [o.object_id for o in objects] == [0, 1, 2]
+    assert all(len(o.views) == 6 and o.views[0].encoding == "32FC1" for o in objects)
+    brick = objects[0]
+    assert sorted((brick.size.x, brick.size.y, brick.size.z)) == pytest.approx([0.05, 0.08, 0.12], abs=1e-6)
+    assert brick.views[0].height <= 62  # canvas just big enough for a 12 cm object at 2 mm pixels
+    out = io.StringIO()
+    with env_domain(suite.domain):
+        assert echo_topic("/packing/box_heightmap", count=1, timeout=20.0, out=out) == 0
+    image = yaml.safe_load(out.getvalue().split("---")[0])
+    assert (image["height"], image["width"], image["encoding"], image["max"]) == (*BOX_SHAPE, "32FC1", 0.0)
+
+
+@pytest.mark.parametrize("problem", sorted(MALFORMED_HEIGHTMAPS))
+def test_worker_rejects_a_malformed_heightmap_and_answers_the_next_request(suite, problem):
+    make_image, message = MALFORMED_HEIGHTMAPS[problem]
+    entry = without_views(suite.reset(suite.mesh_paths[:1]).catalog.objects[0])
+    bad = suite.call(PlanPlacement, "/packing/plan_placement", PlanPlacement.Request(box_heightmap=make_image(),
+                                                                                     object=entry))
+    assert not bad.success and message in bad.message
+    good = suite.call(PlanPlacement, "/packing/plan_placement", PlanPlacement.Request(box_heightmap=box_image(),
+                                                                                      object=entry))
+    assert good.success and good.found, good.message
+    assert 0.0 <= good.placement.pose.position.z <= 0.12  # the canonical origin of an object on the floor
+
+
+def test_worker_rejects_unknown_policies_and_unreadable_meshes(suite):
+    entry = without_views(suite.reset(suite.mesh_paths[:1]).catalog.objects[0])
+    response = suite.call(PlanPlacement, "/packing/plan_placement", PlanPlacement.Request(
+        box_heightmap=box_image(), object=entry, placement_policy="teleport"))
+    assert not response.success and "unknown placement policy 'teleport'" in response.message
+    entry.mesh_path = "/nonexistent/mesh.obj"
+    response = suite.call(PlanPlacement, "/packing/plan_placement", PlanPlacement.Request(
+        box_heightmap=box_image(), object=entry))
+    assert not response.success and "/nonexistent/mesh.obj" in response.message
+
+
+@pytest.mark.parametrize("problem", sorted(MALFORMED_HEIGHTMAPS))
+def test_select_object_rejects_a_malformed_heightmap_and_answers_the_next_request(suite, problem):
+    make_image, message = MALFORMED_HEIGHTMAPS[problem]
+    candidates = suite.reset(suite.mesh_paths).catalog.objects
+    bad = suite.call(SelectObject, "/packing/select_object", SelectObject.Request(box_heightmap=make_image(),
+                                                                                   candidates=candidates))
+    assert not bad.success and message in bad.message
+    good = suite.call(SelectObject, "/packing/select_object", SelectObject.Request(box_heightmap=box_image(),
+                                                                                    candidates=candidates))
+    assert good.success, good.message
+    volumes = [c.size.x * c.size.y * c.size.z for c in candidates]
+    assert good.object_id == int(np.argmax(volumes))  # sequence_policy bbox: largest bounding box first
+    assert good.score == pytest.approx(max(volumes))
+
+
+PLAN_PROBLEMS = {
+    "unknown object name": (dict(object_names=["ycb/999_teapot"]), "ycb/999_teapot"),
+    "empty set": (dict(object_set="easy", items=3), "'easy' object set is empty"),
+    "negative items": (dict(object_set="hard", items=-2), "items must be 0 or more"),
+    "unknown method": (dict(object_set="hard", items=2, method="teleport"), "unknown method 'teleport'"),
+    "unknown set": (dict(object_set="medium"), "unknown object set 'medium'"),
+    "names and paths": (dict(object_names=["ycb/003_cracker_box"], mesh_paths=["/tmp/x.stl"]), "one way only"),
+    "negative time budget": (dict(object_set="hard", time_budget=-1.0), "time_budget"),
+    "no usable mesh": (dict(mesh_paths=["/nonexistent/a.stl"]), "/nonexistent/a.stl"),
+}
+
+
+@pytest.mark.parametrize("problem", sorted(PLAN_PROBLEMS))
+def test_plan_packing_rejects_a_bad_request_and_plans_the_next_one(suite, problem):
+    fields, message = PLAN_PROBLEMS[problem]
+    bad = suite.call(PlanPacking, "/plan_packing", PlanPacking.Request(**fields))
+    assert not bad.success and message in bad.message, bad.message
+    good = tiny_plan(suite)
+    assert good.success and len(good.placements) == 2, good.message
+
+
+def test_apply_placement_rejects_unknown_repeated_ids_and_bad_poses(suite):
+    suite.reset(suite.mesh_paths[:2])
+    cases = [
+        (placement(99, (0.2, 0.2, 0.0)), "object id 99 is not in the current scene"),
+        (placement(0, (0.2, 0.2, 0.0), quaternion=(0.0, 0.0, 0.0, 0.0)), "quaternion"),
+        (placement(0, (0.2, math.nan, 0.0)), "position must be finite"),
+    ]
+    for request_placement, message in cases:
+        response = suite.call(ApplyPlacement, "/packing/apply_placement",
+                              ApplyPlacement.Request(placement=request_placement))
+        assert not response.success and message in response.message, response.message
+    first = suite.call(ApplyPlacement, "/packing/apply_placement",
+                       ApplyPlacement.Request(placement=placement(0, (0.2, 0.2, 0.0))))
+    assert first.success and first.result.inside_box, first.message
+    assert float(np.frombuffer(bytes(first.box_heightmap.data), np.float32).max()) > 0.02
+    again = suite.call(ApplyPlacement, "/packing/apply_placement",
+                       ApplyPlacement.Request(placement=placement(0, (0.1, 0.1, 0.0))))
+    assert not again.success and "placed already" in again.message
+
+
+def test_packing_call_prints_the_response_as_yaml(suite):
+    out = io.StringIO()
+    with env_domain(suite.domain):
+        code = call_service("plan_packing", CaseSpec(mesh_paths=tuple(suite.mesh_paths[:2])), "bbox-hm", 0.0,
+                            120.0, out)
+    response = yaml.safe_load(out.getvalue())
+    assert code == 0 and response["success"] is True
+    assert len(response["placements"]) == 2 and response["metrics"]["packed"] == 2
+    with pytest.raises(RosCliError, match="unknown topic"):
+        echo_topic("/packing/nothing", count=1, timeout=1.0)
+
+
+def test_fifty_alternating_malformed_and_valid_calls_are_answered_without_a_restart(suite):
+    pids = suite.bringup.pids()
+    catalog = suite.reset(suite.mesh_paths).catalog.objects
+    entries = [without_views(entry) for entry in catalog]
+    malformed = [
+        (PlanPlacement, "/packing/plan_placement", lambda: PlanPlacement.Request(
+            box_heightmap=box_image(encoding="bgr8"), object=entries[0])),
+        (SelectObject, "/packing/select_object", lambda: SelectObject.Request(
+            box_heightmap=nan_heightmap(), candidates=catalog)),
+        (PlanPacking, "/plan_packing", lambda: PlanPacking.Request(object_names=["nothing/such"])),
+        (ApplyPlacement, "/packing/apply_placement",
+         lambda: ApplyPlacement.Request(placement=placement(77, (0.0, 0.0, 0.0)))),
+        (PlanPlacement, "/packing/plan_placement", lambda: PlanPlacement.Request(
+            box_heightmap=heightmap_to_image(np.zeros((50, 60), np.float32)), object=entries[1])),
+    ]
+    answered_valid = 0
+    for step in range(50):
+        if step % 2 == 0:
+            service_type, name, make = malformed[(step // 2) % len(malformed)]
+            response = suite.call(service_type, name, make())
+            assert not response.success and response.message, (name, step)
+        elif step % 10 == 9:
+            response = tiny_plan(suite)
+            assert response.success, response.message
+            answered_valid += 1
+        else:
+            heightmap = np.zeros(BOX_SHAPE, np.float32)
+            heightmap[: 4 * step, :] = 0.002 * step  # a ledge of growing height and width
+            response = suite.call(PlanPlacement, "/packing/plan_placement", PlanPlacement.Request(
+                box_heightmap=heightmap_to_image(heightmap), object=entries[step % len(entries)]))
+            assert response.success and response.found, response.message
+            answered_valid += 1
+    assert answered_valid == 25
+    assert suite.bringup.pids() == pids and suite.bringup.exited() is None
+
+
+def test_killing_the_worker_mid_plan_gives_an_error_within_the_timeout(mesh_paths):
+    call_timeout = 3.0
+    running = start_suite(domain_id(1), mesh_paths, {**NODE_PARAMETERS, "call_timeout": str(call_timeout)})
+    try:
+        no_scene = running.call(ApplyPlacement, "/packing/apply_placement",
+                                ApplyPlacement.Request(placement=placement(0, (0.2, 0.2, 0.0))))
+        assert not no_scene.success and "no scene yet" in no_scene.message
+        first_placement = threading.Event()
+        running.session.subscribe("/packing/planned_placements", lambda _: first_placement.set())
+        request = spec_request(PlanPacking, CaseSpec(mesh_paths=tuple(mesh_paths), items=12, seed=0))
+        request.method = "bbox-hm"
+        answered = threading.Event()
+        running.session.wait_for_service(PlanPacking, "/plan_packing", timeout=30.0)
+        future = running.session.client(PlanPacking, "/plan_packing").call_async(request)
+        future.add_done_callback(lambda _: answered.set())
+        assert first_placement.wait(120.0), running.logs()
+        os.kill(running.bringup.pids()["worker_node"], signal.SIGKILL)
+        killed_at = time.monotonic()
+        assert answered.wait(call_timeout + 30.0), "plan_packing hung after the worker died"
+        elapsed = time.monotonic() - killed_at
+        response = future.result()
+        assert not response.success and "worker_node" in response.message, response.message
+        assert elapsed < call_timeout + 5.0
+        wait_until(lambda: running.bringup.exited() is not None)
+        dead = running.bringup.exited()
+        assert dead.spec.name == "worker_node" and dead.process.returncode == -signal.SIGKILL
+        assert "worker_node" in dead.exit_report() and "exited with code -9" in dead.exit_report()
+        still_serving = running.call(ApplyPlacement, "/packing/apply_placement",
+                                     ApplyPlacement.Request(placement=placement(99, (0.2, 0.2, 0.0))))
+        assert not still_serving.success and "not in the current scene" in still_serving.message
+    finally:
+        running.session.close()
+        codes = running.bringup.stop()
+    assert codes["sim_node"] == 0 and codes["manager_node"] == 0, running.logs()
+
+
+# --- helpers ----------------------------------------------------------------------------------------
+
+
+def tiny_plan(suite: Suite) -> PlanPacking.Response:
+    request = spec_request(PlanPacking, CaseSpec(mesh_paths=tuple(suite.mesh_paths[2:4])))
+    request.method = "bbox-hm"
+    return suite.call(PlanPacking, "/plan_packing", request)
+
+
+def placement(object_id: int, position, quaternion=(0.0, 0.0, 0.0, 1.0)) -> Placement:
+    msg = Placement(object_id=object_id)
+    msg.pose.position.x, msg.pose.position.y, msg.pose.position.z = position
+    msg.pose.orientation.x, msg.pose.orientation.y, msg.pose.orientation.z, msg.pose.orientation.w = quaternion
+    return msg
+
+
+def pose_values(pose) -> tuple[float, ...]:
+    return (pose.position.x, pose.position.y, pose.position.z,
+            pose.orientation.x, pose.orientation.y, pose.orientation.z, pose.orientation.w)
+
+
+def wait_until(condition, timeout: float = 20.0) -> None:
+    deadline = time.monotonic() + timeout
+    while not condition():
+        assert time.monotonic() < deadline, "condition not met in time"
+        time.sleep(0.05)
+
+
+class env_domain:
+    """Set ROS_DOMAIN_ID for the CLI helpers that open their own session."""
+
+    def __init__(self, domain: int) -> None:
+        self.domain = domain
+
+    def __enter__(self) -> None:
+        self.previous = os.environ.get("ROS_DOMAIN_ID")
+        os.environ["ROS_DOMAIN_ID"] = str(self.domain)
+
+    def __exit__(self, *exc_info) -> None:
+        if self.previous is None:
+            os.environ.pop("ROS_DOMAIN_ID", None)
+        else:
+            os.environ["ROS_DOMAIN_ID"] = self.previous
+
+
+if __name__ == "__main__":
+    sys.exit(pytest.main([__file__, "-q"]))
