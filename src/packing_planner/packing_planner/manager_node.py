@@ -21,10 +21,7 @@ canonical origin.
 """
 from __future__ import annotations
 
-import faulthandler
-import logging
 import math
-import sys
 import threading
 import time
 import traceback
@@ -32,12 +29,10 @@ import uuid
 from typing import Callable, Sequence
 
 import numpy as np
-import rclpy
 from geometry_msgs.msg import Point
 from packing_msgs.msg import Placement, PlacementArray
 from packing_msgs.srv import ApplyPlacement, PlanPacking, PlanPlacement, ResetScene, SelectObject
 from rclpy.callback_groups import ReentrantCallbackGroup
-from rclpy.executors import ExternalShutdownException, MultiThreadedExecutor
 from rclpy.node import Node
 from rclpy.qos import DurabilityPolicy, QoSProfile, ReliabilityPolicy
 from visualization_msgs.msg import Marker, MarkerArray
@@ -52,6 +47,7 @@ from packing_msgs_py import (
 )
 from packing_msgs_py.plan import PackingPlan, PlannedPlacement
 from packing_sim.case_spec import CaseSpec, CaseSpecError, case_spec_from_request, check_case_spec
+from packing_sim.node_runner import run_node
 from packing_sim.config import BoxSpec, ConfigError, PackingConfig
 from packing_sim.object_model import ObjectInstance
 from packing_sim.ros_config import declare_config_parameters, declare_node_parameter
@@ -258,25 +254,8 @@ class ManagerNode(Node):
 
 def main(args: list[str] | None = None) -> None:
     """Run manager_node until SIGINT/SIGTERM."""
-    faulthandler.enable()  # a crash in native code prints the Python stack to stderr (see packing bringup)
-    logging.basicConfig(level=logging.WARNING)
-    rclpy.init(args=args)
-    executor = MultiThreadedExecutor(num_threads=EXECUTOR_THREADS)
-    node = None
-    try:
-        node = ManagerNode()
-        executor.add_node(node)
-        executor.spin()
-    except (KeyboardInterrupt, ExternalShutdownException):
-        pass
-    except (ConfigError, PlanRequestError) as err:
-        print(f"manager_node: error: {err}", file=sys.stderr, flush=True)
-        raise SystemExit(2) from err
-    finally:
-        executor.shutdown()
-        if node is not None:
-            node.destroy_node()
-        rclpy.try_shutdown()
+    run_node("manager_node", ManagerNode, (ConfigError, PlanRequestError), args, threads=EXECUTOR_THREADS)
+
 
 if __name__ == "__main__":
     main()

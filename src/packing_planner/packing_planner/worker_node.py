@@ -13,21 +13,17 @@ Parameters
 """
 from __future__ import annotations
 
-import faulthandler
-import logging
-import sys
 import time
 import traceback
 from collections import OrderedDict
 
 import numpy as np
-import rclpy
 from packing_msgs.msg import Placement
 from packing_msgs.srv import PlanPlacement
-from rclpy.executors import ExternalShutdownException, MultiThreadedExecutor
 from rclpy.node import Node
 
 from packing_msgs_py import MessageValidationError, image_to_heightmap, pose_to_msg
+from packing_sim.node_runner import run_node
 from packing_sim.config import ConfigError, PackingConfig
 from packing_sim.object_model import ObjectInstance
 from packing_sim.object_views import ObjectHeightmapError
@@ -176,25 +172,7 @@ class WorkerNode(Node):
 
 def main(args: list[str] | None = None) -> None:
     """Run worker_node until SIGINT/SIGTERM."""
-    faulthandler.enable()  # a crash in native code prints the Python stack to stderr (see packing bringup)
-    logging.basicConfig(level=logging.WARNING)
-    rclpy.init(args=args)
-    executor = MultiThreadedExecutor()
-    node = None
-    try:
-        node = WorkerNode()
-        executor.add_node(node)
-        executor.spin()
-    except (KeyboardInterrupt, ExternalShutdownException):
-        pass
-    except (ConfigError, PlacementRequestError) as err:
-        print(f"worker_node: error: {err}", file=sys.stderr, flush=True)
-        raise SystemExit(2) from err
-    finally:
-        executor.shutdown()
-        if node is not None:
-            node.destroy_node()
-        rclpy.try_shutdown()
+    run_node("worker_node", WorkerNode, (ConfigError, PlacementRequestError), args)
 
 
 if __name__ == "__main__":

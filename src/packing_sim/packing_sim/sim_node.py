@@ -19,18 +19,13 @@ object's canonical origin.
 """
 from __future__ import annotations
 
-import faulthandler
-import logging
-import sys
 import threading
 import traceback
 from dataclasses import dataclass, field
 
 import numpy as np
-import rclpy
 from packing_msgs.msg import ObjectCatalog, ObjectViews
 from packing_msgs.srv import ApplyPlacement, ResetScene
-from rclpy.executors import ExternalShutdownException, MultiThreadedExecutor
 from rclpy.node import Node
 from rclpy.qos import DurabilityPolicy, QoSProfile, ReliabilityPolicy
 from sensor_msgs.msg import Image
@@ -44,6 +39,7 @@ from packing_msgs_py import (
     pose_to_msg,
 )
 from packing_sim.case_spec import CaseSpec, CaseSpecError, build_case, case_spec_from_request
+from packing_sim.node_runner import run_node
 from packing_sim.config import ConfigError, PackingConfig
 from packing_sim.mesh_sources import ObjectSourceError
 from packing_sim.object_model import MeshError, ObjectInstance
@@ -223,25 +219,7 @@ class SimNode(Node):
 
 def main(args: list[str] | None = None) -> None:
     """Run sim_node until SIGINT/SIGTERM."""
-    faulthandler.enable()  # a crash in native code prints the Python stack to stderr (see packing bringup)
-    logging.basicConfig(level=logging.WARNING)
-    rclpy.init(args=args)
-    executor = MultiThreadedExecutor()
-    node = None
-    try:
-        node = SimNode()
-        executor.add_node(node)
-        executor.spin()
-    except (KeyboardInterrupt, ExternalShutdownException):
-        pass
-    except (ConfigError, SimulationError) as err:
-        print(f"sim_node: error: {err}", file=sys.stderr, flush=True)
-        raise SystemExit(2) from err
-    finally:
-        executor.shutdown()
-        if node is not None:
-            node.destroy_node()
-        rclpy.try_shutdown()
+    run_node("sim_node", SimNode, (ConfigError, SimulationError), args)
 
 
 if __name__ == "__main__":
