@@ -19,6 +19,7 @@ object's canonical origin.
 """
 from __future__ import annotations
 
+import os
 import threading
 import traceback
 from dataclasses import dataclass, field
@@ -173,8 +174,12 @@ class SimNode(Node):
         return catalog_to_msg(entries, BOX_FRAME, self.get_clock().now())
 
     def _publish_full_catalog(self, generation: int, instances: list[ObjectInstance]) -> None:
-        """Background thread after a skip_views reset: the catalog with views, unless a newer reset came."""
+        """Background thread after a skip_views reset: the catalog with views, unless a newer reset came.
+
+        The thread runs at the lowest CPU priority, so the placements being planned go first.
+        """
         try:
+            os.setpriority(os.PRIO_PROCESS, threading.get_native_id(), 19)  # Linux: per-thread nice
             catalog = self._catalog(instances, with_views=True)
             with self.generation_lock:
                 if generation == self.scene_generation:
