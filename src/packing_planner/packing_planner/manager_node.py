@@ -47,7 +47,7 @@ from packing_msgs_py import (
 )
 from packing_msgs_py.plan import PackingPlan, PlannedPlacement
 from packing_sim.case_spec import CaseSpec, CaseSpecError, case_spec_from_request, check_case_spec
-from packing_sim.node_runner import run_node
+from packing_sim.node_runner import failed_response, run_node
 from packing_sim.config import BoxSpec, ConfigError, PackingConfig
 from packing_sim.object_model import ObjectInstance
 from packing_sim.ros_config import declare_config_parameters, declare_node_parameter
@@ -187,10 +187,10 @@ class ManagerNode(Node):
                 self.sequence_policy, self.sequence_name, box_heightmap, candidates, self.config.top_k
             )
         except (MessageValidationError, HeightmapError, PlanRequestError) as err:
-            return self._failed(response, f"select_object: {err}")
+            return failed_response(self, response, f"select_object: {err}")
         except Exception as err:  # noqa: BLE001 - a service must answer, never die
             self.get_logger().error(traceback.format_exc())
-            return self._failed(response, f"select_object: internal error ({type(err).__name__}: {err})")
+            return failed_response(self, response, f"select_object: internal error ({type(err).__name__}: {err})")
         response.success = True
         response.object_id = chosen.instance_id
         response.score = score
@@ -199,7 +199,7 @@ class ManagerNode(Node):
 
     def on_plan_packing(self, request: PlanPacking.Request, response: PlanPacking.Response) -> PlanPacking.Response:
         if not self.planning.acquire(blocking=False):
-            return self._failed(response, "plan_packing: busy with another plan; call again when it is answered")
+            return failed_response(self, response, "plan_packing: busy with another plan; call again when it is answered")
         callers = (self.reset_caller, self.worker_caller, self.apply_caller)
         for caller in callers:
             caller.reset_statistics()
@@ -208,10 +208,10 @@ class ManagerNode(Node):
             plan = self.plan(method, spec, request)
             plan_to_response(plan, response)
         except (PlanRequestError, RemoteCallError, RemoteRequestError, MessageValidationError, HeightmapError) as err:
-            return self._failed(response, f"plan_packing: {err}")
+            return failed_response(self, response, f"plan_packing: {err}")
         except Exception as err:  # noqa: BLE001 - a service must answer, never die
             self.get_logger().error(traceback.format_exc())
-            return self._failed(response, f"plan_packing: internal error ({type(err).__name__}: {err})")
+            return failed_response(self, response, f"plan_packing: internal error ({type(err).__name__}: {err})")
         finally:
             self.planning.release()
         stamp = self.get_clock().now().to_msg()
@@ -245,11 +245,6 @@ class ManagerNode(Node):
         simulator.raise_if_broken()
         return plan
 
-    def _failed(self, response, message: str):
-        self.get_logger().warning(message)
-        response.success = False
-        response.message = message
-        return response
 
 
 def main(args: list[str] | None = None) -> None:

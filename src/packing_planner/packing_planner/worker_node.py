@@ -23,7 +23,7 @@ from packing_msgs.srv import PlanPlacement
 from rclpy.node import Node
 
 from packing_msgs_py import MessageValidationError, image_to_heightmap, pose_to_msg
-from packing_sim.node_runner import run_node
+from packing_sim.node_runner import failed_response, run_node
 from packing_sim.config import ConfigError, PackingConfig
 from packing_sim.object_model import ObjectInstance
 from packing_sim.object_views import ObjectHeightmapError
@@ -145,10 +145,10 @@ class WorkerNode(Node):
                 int(request.seed), request.episode_id,
             )
         except (PlacementRequestError, MessageValidationError, ObjectHeightmapError) as err:
-            return self._failed(response, f"plan_placement: {err}")
+            return failed_response(self, response, f"plan_placement: {err}")
         except Exception as err:  # noqa: BLE001 - a service must answer, never die
             self.get_logger().error(traceback.format_exc())
-            return self._failed(response, f"plan_placement: internal error ({type(err).__name__}: {err})")
+            return failed_response(self, response, f"plan_placement: internal error ({type(err).__name__}: {err})")
         response.success = True
         response.found = decision is not None
         if decision is None:
@@ -163,11 +163,6 @@ class WorkerNode(Node):
         response.message = "placed"
         return response
 
-    def _failed(self, response: PlanPlacement.Response, message: str) -> PlanPlacement.Response:
-        self.get_logger().warning(message)
-        response.success = False
-        response.message = message
-        return response
 
 
 def main(args: list[str] | None = None) -> None:

@@ -4,7 +4,7 @@ from __future__ import annotations
 import faulthandler
 import logging
 import sys
-from typing import Callable
+from typing import Any, Callable
 
 import rclpy
 from rclpy.executors import ExternalShutdownException, MultiThreadedExecutor
@@ -38,3 +38,11 @@ def run_node(
         if node is not None:
             node.destroy_node()
         rclpy.try_shutdown()
+
+
+def failed_response(node: Node, response: Any, message: str) -> Any:
+    """A service response marked failed with a message (logged as a warning): nodes answer, never raise."""
+    node.get_logger().warning(message)
+    response.success = False
+    response.message = message
+    return response

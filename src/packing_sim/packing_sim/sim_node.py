@@ -40,7 +40,7 @@ from packing_msgs_py import (
     pose_to_msg,
 )
 from packing_sim.case_spec import CaseSpec, CaseSpecError, build_case, case_spec_from_request
-from packing_sim.node_runner import run_node
+from packing_sim.node_runner import failed_response, run_node
 from packing_sim.config import ConfigError, PackingConfig
 from packing_sim.mesh_sources import ObjectSourceError
 from packing_sim.object_model import MeshError, ObjectInstance
@@ -150,10 +150,10 @@ class SimNode(Node):
             instances, errors, heightmap = self.scene.reset(spec)
             catalog = self._catalog(instances, with_views=not request.skip_views)
         except REQUEST_ERRORS as err:
-            return self._failed(response, f"reset_scene: {err}")
+            return failed_response(self, response, f"reset_scene: {err}")
         except Exception as err:  # noqa: BLE001 - a service must answer, never die
             self.get_logger().error(traceback.format_exc())
-            return self._failed(response, f"reset_scene: internal error ({type(err).__name__}: {err})")
+            return failed_response(self, response, f"reset_scene: internal error ({type(err).__name__}: {err})")
         response.catalog = catalog
         response.box_heightmap = heightmap_to_image(heightmap, BOX_FRAME, self.get_clock().now())
         response.success = True
@@ -195,10 +195,10 @@ class SimNode(Node):
             position, quaternion = msg_to_pose(placement.pose)
             outcome, heightmap = self.scene.apply(placement.object_id, position, quaternion)
         except (SceneError, MessageValidationError, MeshError) as err:
-            return self._failed(response, f"apply_placement: {err}")
+            return failed_response(self, response, f"apply_placement: {err}")
         except Exception as err:  # noqa: BLE001 - a service must answer, never die
             self.get_logger().error(traceback.format_exc())
-            return self._failed(response, f"apply_placement: internal error ({type(err).__name__}: {err})")
+            return failed_response(self, response, f"apply_placement: internal error ({type(err).__name__}: {err})")
         result = placement
         result.settled_pose = pose_to_msg(outcome.settled_position, outcome.settled_quaternion)
         result.stable = bool(outcome.stable)
@@ -211,11 +211,6 @@ class SimNode(Node):
         self.heightmap_publisher.publish(response.box_heightmap)
         return response
 
-    def _failed(self, response, message: str):
-        self.get_logger().warning(message)
-        response.success = False
-        response.message = message
-        return response
 
     def destroy_node(self) -> None:
         self.scene.close()
