@@ -14,7 +14,7 @@ from packing_planner.episode import PolicyPlacer, case_heightmaps, run_episode
 from packing_planner.methods import make_method
 from packing_planner.planning import plan_case
 from packing_msgs_py.plan import PackingPlan
-from packing_sim.config import PackingConfig
+from packing_sim.config import BoxSpec, PackingConfig
 from packing_sim.object_model import ObjectInstance
 from packing_sim.object_sets import draw_case
 from packing_sim.simulator import PackingSimulator
@@ -163,3 +163,13 @@ def test_cli_errors_are_clear(tmp_path, capsys):
     assert str(tmp_path / "none") in capsys.readouterr().err
     assert main(["plan", "--method", "teleport"]) == 2
     assert "unknown method 'teleport'" in capsys.readouterr().err
+
+
+@pytest.mark.parametrize("resolution", [100, 400])
+def test_other_box_resolutions(small_case, resolution):
+    config = CONFIG.replace(box=BoxSpec(resolution=resolution))
+    result = plan_case(config, small_case[:6], "stable-hm", seed=3, set_name="all")
+    result.simulator.close()
+    assert result.box_heightmap.shape == (resolution, resolution)
+    assert result.plan.metrics.packed == 6
+    assert 0 < result.plan.metrics.pyramidality <= 1
