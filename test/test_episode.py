@@ -172,4 +172,5 @@ def test_other_box_resolutions(small_case, resolution):
     result.simulator.close()
     assert result.box_heightmap.shape == (resolution, resolution)
     assert result.plan.metrics.packed == 6
-    assert 0 < result.plan.metrics.pyramidality <= 1
+    # the scan samples pixel centres: at 4 mm pixels round objects can read up to ~2 % under their volume
+    assert 0 < result.plan.metrics.pyramidality <= 1.02
