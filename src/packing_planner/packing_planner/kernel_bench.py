@@ -48,7 +48,9 @@ def landing_height_map_shift_loop(box_heightmap: np.ndarray, bottom: np.ndarray)
 class _TimedSimulator(PackingSimulator):
     """A simulator that records the wall time of every settle."""
 
-    settle_times: list[float]
+    def __init__(self, *args, **kwargs) -> None:
+        super().__init__(*args, **kwargs)
+        self.settle_times: list[float] = []
 
     def place(self, instance, position, quaternion):
         start = time.perf_counter()
@@ -82,7 +84,6 @@ def run_kernel_bench(config: PackingConfig, repeats: int = 5) -> str:
     rows.append(("object heightmaps, all orientations (mean per object)", f"{1e3 * np.mean(heightmap_times):.1f} ms"))
 
     simulator = _TimedSimulator(config.box, config.sim)
-    simulator.settle_times = []
     try:
         sequence, policy = make_method("bbox-hm", config)
         maps, _ = case_heightmaps(pile, config)
