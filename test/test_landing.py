@@ -134,19 +134,25 @@ def test_a_far_spike_does_not_lift_the_object():
     assert landing[175, 185] == np.float32(0.2)
 
 
-def test_upside_down_step_straddling_a_ledge():
-    step = trimesh.util.concatenate(
+def two_block_step(length: float, width: float) -> trimesh.Trimesh:
+    """A 19.5 mm slab of length x width with a post on its x < length/2 half (0.5 mm short of it)."""
+    post = length / 2 - 0.0005
+    return trimesh.util.concatenate(
         [
             trimesh.creation.box(
-                (0.04, 0.02, 0.0195),
-                trimesh.transformations.translation_matrix((0.02, 0.01, 0.00975)),
+                (length, width, 0.0195),
+                trimesh.transformations.translation_matrix((length / 2, width / 2, 0.00975)),
             ),
             trimesh.creation.box(
-                (0.0195, 0.02, 0.0205),
-                trimesh.transformations.translation_matrix((0.00975, 0.01, 0.02975)),
+                (post, width, 0.0205),
+                trimesh.transformations.translation_matrix((post / 2, width / 2, 0.02975)),
             ),
         ]
     )
+
+
+def test_upside_down_step_straddling_a_ledge():
+    step = two_block_step(0.04, 0.02)
     half_roll = next(o for o in ORIENTATIONS if np.allclose(o.rotation, np.diag([1.0, -1.0, -1.0])))
     heightmaps = oriented_heightmaps(step, [half_roll], PIXEL, QUANTUM, np.zeros(3))[0]
     assert heightmaps.bottom.shape == (20, 10)  # rows 0..9 (the block) at 0, rows 10..19 at 0.020
@@ -233,18 +239,7 @@ def test_placement_pose_round_trip_puts_the_mesh_where_planned():
 
 
 def test_place_on_heightmap_matches_a_hand_computation():
-    step = trimesh.util.concatenate(
-        [
-            trimesh.creation.box(
-                (0.008, 0.004, 0.0195),
-                trimesh.transformations.translation_matrix((0.004, 0.002, 0.00975)),
-            ),
-            trimesh.creation.box(
-                (0.0035, 0.004, 0.0205),
-                trimesh.transformations.translation_matrix((0.00175, 0.002, 0.02975)),
-            ),
-        ]
-    )
+    step = two_block_step(0.008, 0.004)
     heightmaps = oriented_heightmaps(step, ORIENTATIONS[:1], PIXEL, QUANTUM, np.zeros(3))[0]
     assert heightmaps.top.shape == (4, 2)  # rows 0-1 are the 4 cm block, rows 2-3 the slab
     box_heightmap = np.zeros((6, 6), np.float32)
