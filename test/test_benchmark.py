@@ -34,12 +34,14 @@ def test_benchmark_json_has_every_method_metric_and_case(tiny_set):
     result = run_benchmark(config, models, "all", cases=2, items=5, methods=["random", "bbox-hm"], seed=4,
                            workers=1, progress=False)
     assert set(result["methods"]) == {"random", "bbox-hm"}
+    assert all(c["packed"] == 5 for c in result["methods"]["bbox-hm"]["cases"])  # five small boxes always fit
+    # Random does not check the lid: an object it would stack over the lid is left out, none is lost
+    assert all(c["packed"] + c["skipped"] == 5 for c in result["methods"]["random"]["cases"])
     for row in result["methods"].values():
         for key in ("compactness", "pyramidality", "stability", "packed", "latency_s"):
             assert set(row[key]) == {"mean", "ci95"}
         assert [c["case"] for c in row["cases"]] == [0, 1]
         assert [c["seed"] for c in row["cases"]] == [4, 5]
-        assert all(c["packed"] == 5 for c in row["cases"])  # five small boxes always fit
     assert result["config"]["items"] == 5 and result["config"]["packing"]["box"]["resolution"] == 200
     table = format_table(result["methods"])
     assert table.splitlines()[0].split()[:2] == ["method", "C"] and "bbox-hm" in table

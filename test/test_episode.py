@@ -1,4 +1,5 @@
 """Whole episodes: heuristics x simulator on small cases, the plan CLI and bad input."""
+import dataclasses
 import json
 from pathlib import Path
 
@@ -120,6 +121,29 @@ def test_a_failing_placement_does_not_lose_the_rest_of_the_plan(small_case):
         run_episode(small_case, sequence, PolicyPlacer(policy, heightmaps, BOX.pixel_size), simulator, CONFIG, plan)
     failed = [s for s in plan.skipped if s["object_id"] == small_case[0].instance_id]
     assert failed and "gripper fault" in failed[0]["reason"]
+    assert plan.metrics.packed >= 9
+
+
+def test_a_placement_over_the_lid_leaves_that_object_out_and_goes_on(small_case):
+    sequence, policy = make_method("bbox-hm", CONFIG)
+    heightmaps, _ = case_heightmaps(small_case, CONFIG)
+    legal = PolicyPlacer(policy, heightmaps, BOX.pixel_size)
+    sticking_out = small_case[2].instance_id
+
+    class LidBlindPlacer:
+        def decide(self, box_heightmap, instance):
+            decision = legal.decide(box_heightmap, instance)
+            if instance.instance_id == sticking_out:
+                return dataclasses.replace(decision, top_height=BOX.height + 0.01)
+            return decision
+
+    plan = PackingPlan("bbox-hm", "all", 3, len(small_case))
+    with PackingSimulator(BOX, CONFIG.sim) as simulator:
+        simulator.reset()
+        run_episode(small_case, sequence, LidBlindPlacer(), simulator, CONFIG, plan)
+    assert {"object_id": sticking_out, "reason": "placement over the lid"} in plan.skipped
+    assert sticking_out in plan.unpacked
+    assert sticking_out not in [p.object_id for p in plan.placements]
     assert plan.metrics.packed >= 9
 
 

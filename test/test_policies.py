@@ -12,6 +12,7 @@ from packing_planner.policies.base import PackingState
 from packing_planner.policies.placement import (
     HeightmapMinimization,
     PackItPlacement,
+    RandomLegalPlacement,
     RandomPlacement,
     StableHeightmapMinimization,
 )
@@ -81,22 +82,44 @@ def test_no_legal_placement_when_the_object_is_taller_than_the_free_height():
         HeightmapMinimization(BOX, HeuristicConfig()),
         StableHeightmapMinimization(BOX, HeuristicConfig()),
         PackItPlacement(BOX),
-        RandomPlacement(BOX, seed=1),
+        RandomLegalPlacement(BOX, seed=1),
     ):
         assert policy.choose(box, [tall]) is None
+    # Random does not check the lid; it finds nothing only for objects the empty box cannot hold
+    random = RandomPlacement(BOX, seed=1)
+    assert random.choose(box, [tall]).z == pytest.approx(0.25)
+    assert random.choose(box, [cuboid(20, 20, BOX.height + 0.01), cuboid(20, 201, 0.05)]) is None
 
 
-def test_random_placements_are_always_legal():
+def test_random_legal_placements_are_always_legal():
     rng = np.random.default_rng(3)
     box = rng.uniform(0, 0.2, BOX.shape).astype(np.float32)
     oriented = cuboid(25, 35, 0.08)
-    policy = RandomPlacement(BOX, seed=7)
+    policy = RandomLegalPlacement(BOX, seed=7)
     for _ in range(20):
         choice = policy.choose(box, [oriented])
         corner = footprint_corner(choice.row, choice.col, oriented.bottom.shape)
         assert min(corner) >= 0 and corner[0] + 25 <= BOX.shape[0] and corner[1] + 35 <= BOX.shape[1]
         assert choice.z == pytest.approx(local_landing_height(box, oriented.bottom, corner))
         assert choice.z + oriented.height <= BOX.height + 1e-9
+
+
+def test_random_placements_stay_inside_the_walls_but_ignore_the_lid():
+    box = np.full(BOX.shape, 0.25, np.float32)
+    box[:100] = 0.0  # half the box is empty, half is filled to 25 cm
+    oriented = [cuboid(25, 35, 0.08, 0), cuboid(35, 25, 0.08, 1)]
+    policy = RandomPlacement(BOX, seed=7)
+    chosen, over_lid = set(), 0
+    for _ in range(200):
+        choice = policy.choose(box, oriented)
+        h, w = choice.heightmaps.bottom.shape
+        corner = footprint_corner(choice.row, choice.col, (h, w))
+        assert min(corner) >= 0 and corner[0] + h <= BOX.shape[0] and corner[1] + w <= BOX.shape[1]
+        assert choice.z == pytest.approx(local_landing_height(box, choice.heightmaps.bottom, corner))
+        chosen.add(choice.heightmaps.orientation.index)
+        over_lid += choice.z + choice.heightmaps.height > BOX.height
+    assert chosen == {0, 1}
+    assert 60 < over_lid < 160  # about 3/5 of the footprints touch the 25 cm half
 
 
 def test_coarse_hm_landing_bounds_the_exact_one_from_above():

@@ -264,6 +264,20 @@ def test_worker_rejects_a_malformed_heightmap_and_answers_the_next_request(suite
     assert 0.0 <= good.placement.pose.position.z <= 0.12  # the canonical origin of an object on the floor
 
 
+def test_worker_reports_the_planned_top_so_a_placement_over_the_lid_is_seen(suite):
+    entry = without_views(suite.reset(suite.mesh_paths[:1]).catalog.objects[0])
+    nearly_full = box_image(np.full(BOX_SHAPE, 0.29, np.float32))
+    hm = suite.call(PlanPlacement, "/packing/plan_placement", PlanPlacement.Request(
+        box_heightmap=box_image(), object=entry, placement_policy="hm"))
+    assert hm.success and hm.found and 0.0 < hm.top_height <= 0.12
+    random = suite.call(PlanPlacement, "/packing/plan_placement", PlanPlacement.Request(
+        box_heightmap=nearly_full, object=entry, placement_policy="random", seed=5))
+    assert random.success and random.found and random.top_height > 0.30
+    legal = suite.call(PlanPlacement, "/packing/plan_placement", PlanPlacement.Request(
+        box_heightmap=nearly_full, object=entry, placement_policy="random-legal", seed=5))
+    assert legal.success and not legal.found
+
+
 def test_worker_rejects_unknown_policies_and_unreadable_meshes(suite):
     entry = without_views(suite.reset(suite.mesh_paths[:1]).catalog.objects[0])
     response = suite.call(PlanPlacement, "/packing/plan_placement", PlanPlacement.Request(

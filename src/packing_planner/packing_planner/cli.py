@@ -16,7 +16,7 @@ from packing_sim.object_model import MeshError
 from packing_sim.mesh_sources import ObjectSourceError
 
 from packing_sim.config import ConfigError, PackingConfig, load_config
-from .methods import BEST_HEURISTIC, UnknownMethodError, method_parts
+from .methods import BEST_HEURISTIC, PLACEMENTS, SEQUENCES, UnknownMethodError, method_parts
 
 LOG = logging.getLogger("packing")
 DEFAULT_METHODS = "random,bbox-hm,packit,stable-hm"
@@ -183,8 +183,8 @@ def cmd_bench_ros(args: argparse.Namespace) -> int:
 def _add_ros_parsers(sub) -> None:
     p = sub.add_parser("bringup", help="start sim_node, worker_node and manager_node and supervise them")
     p.add_argument("--params", help="PackingConfig YAML for every node (default: built-in = config/packing.yaml)")
-    p.add_argument("--placement-policy", choices=("hm", "stable-hm", "packit", "random"))
-    p.add_argument("--sequence-policy", choices=("bbox", "volume", "random"))
+    p.add_argument("--placement-policy", choices=tuple(PLACEMENTS))
+    p.add_argument("--sequence-policy", choices=tuple(SEQUENCES))
     p.add_argument("--call-timeout", type=float, help="s, the manager's per-call timeout (default 30)")
     p.add_argument("-p", "--param", action="append", default=[], metavar="NAME:=VALUE",
                    help="ROS parameter for every node, e.g. -p box.resolution:=100 (repeatable)")

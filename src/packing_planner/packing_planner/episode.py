@@ -3,8 +3,11 @@
 The episode ends when every object is in the box or no remaining object has a
 legal placement. An object found without a legal placement is dropped for good
 (the box only fills up), and so is one whose placement raised an error: the
-rest of the plan goes on. The same loop runs in-process (`packing plan`) and
-over ROS services (manager_node), through the two small protocols below.
+rest of the plan goes on. So is an object that the placement policy puts over
+the lid (only a policy that does not check the lid, like the Random baseline,
+does): it is not placed, and the episode goes on with the others. The same
+loop runs in-process (`packing plan`) and over ROS services (manager_node),
+through the two small protocols below.
 """
 from __future__ import annotations
 
@@ -21,7 +24,7 @@ from packing_sim.object_model import ObjectInstance
 from packing_sim.simulator import PlacementOutcome
 
 from .box_heightmap import validate_heightmap
-from .landing import placement_pose
+from .landing import over_lid, placement_pose
 from .metrics import compactness, objective, pyramidality, stability_rate
 from .object_heightmaps import OrientedHeightmaps, instance_heightmaps
 from .policies.base import PackingState, PlacementPolicy, SequencePolicy
@@ -35,6 +38,7 @@ class PlacementDecision:
     quaternion: tuple[float, float, float, float]
     orientation_index: int
     score: float
+    top_height: float  # m above the box floor of the object's planned top
 
 
 class Placer(Protocol):
@@ -66,7 +70,10 @@ class PolicyPlacer:
         if choice is None:
             return None
         position, quaternion = placement_pose(choice.heightmaps, choice.row, choice.col, choice.z, self.pixel_size)
-        return PlacementDecision(position, quaternion, choice.heightmaps.orientation.index, float(choice.score))
+        return PlacementDecision(
+            position, quaternion, choice.heightmaps.orientation.index, float(choice.score),
+            float(choice.z + choice.heightmaps.height),
+        )
 
 
 LOG = logging.getLogger(__name__)
@@ -120,6 +127,9 @@ def run_episode(
         instance, decision = chosen
         planning_time = time.perf_counter() - start
         remaining.remove(instance)
+        if over_lid(decision.top_height, box.height):
+            plan.skipped.append({"object_id": instance.instance_id, "reason": "placement over the lid"})
+            continue
         try:
             outcome = simulator.place(instance, decision.position, decision.quaternion)
         except Exception as err:  # a broken object must not lose the rest of the plan

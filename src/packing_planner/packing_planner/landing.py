@@ -89,6 +89,11 @@ def landing_height_map(box_heightmap: np.ndarray, bottom: np.ndarray) -> np.ndar
     return landing
 
 
+def over_lid(top_height: float, box_height: float) -> bool:
+    """True when an object whose top is `top_height` above the floor sticks out of the box."""
+    return top_height > box_height + _LEGAL_TOLERANCE
+
+
 def legal_mask(landing: np.ndarray, object_height: float, box_height: float) -> np.ndarray:
     """bool: the footprint is inside the walls and the object's top stays under the lid."""
     with np.errstate(invalid="ignore"):

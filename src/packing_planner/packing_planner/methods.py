@@ -12,6 +12,7 @@ from .policies.base import PlacementPolicy, SequencePolicy
 from .policies.placement import (
     HeightmapMinimization,
     PackItPlacement,
+    RandomLegalPlacement,
     RandomPlacement,
     StableHeightmapMinimization,
 )
@@ -30,6 +31,7 @@ SEQUENCES: dict[str, Callable[[PackingConfig, int], SequencePolicy]] = {
 
 PLACEMENTS: dict[str, Callable[[PackingConfig, int], PlacementPolicy]] = {
     "random": lambda config, seed: RandomPlacement(config.box, seed + 1),
+    "random-legal": lambda config, seed: RandomLegalPlacement(config.box, seed + 1),
     "hm": lambda config, seed: HeightmapMinimization(config.box, config.heuristics),
     "stable-hm": lambda config, seed: StableHeightmapMinimization(config.box, config.heuristics),
     "packit": lambda config, seed: PackItPlacement(config.box),

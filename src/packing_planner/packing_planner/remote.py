@@ -152,7 +152,9 @@ class RemotePlacer:
             return None
         placement = response.placement
         position, quaternion = msg_to_pose(placement.pose)
-        return PlacementDecision(position, quaternion, int(placement.orientation_index), float(placement.score))
+        return PlacementDecision(
+            position, quaternion, int(placement.orientation_index), float(placement.score), float(response.top_height)
+        )
 
 
 class RemoteSimulator:

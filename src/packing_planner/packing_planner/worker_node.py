@@ -7,7 +7,7 @@ Service
                            corner of the box, z up), or found=false when it fits nowhere
 Parameters
   config_file and every PackingConfig field (see packing_sim.ros_config);
-  placement_policy (hm | stable-hm | packit | random): used when a request names none;
+  placement_policy (hm | stable-hm | packit | random | random-legal): used when a request names none;
   heightmap_cache_size: objects whose per-orientation heightmaps are kept (LRU);
   worker_checkpoint: learned worker weights; unused until the learned policy exists.
 """
@@ -160,6 +160,7 @@ class WorkerNode(Node):
             orientation_index=decision.orientation_index, score=decision.score,
             planning_time=time.perf_counter() - start,
         )
+        response.top_height = decision.top_height
         response.message = "placed"
         return response
 

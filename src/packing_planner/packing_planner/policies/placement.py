@@ -1,4 +1,4 @@
-"""Heuristic placement policies: random legal, HM, PackIt's heuristic and Stable HM."""
+"""Heuristic placement policies: random, random legal, HM, PackIt's heuristic and Stable HM."""
 from __future__ import annotations
 
 from typing import Sequence
@@ -11,7 +11,7 @@ from packing_sim.config import HeuristicConfig
 from ..landing import footprint_corner
 from ..object_heightmaps import OrientedHeightmaps
 from .base import PlacementChoice
-from .placement_search import hm_candidates, landing_maps, refine_coarse
+from .placement_search import hm_candidates, landing_maps, local_landing_height, refine_coarse
 from .static_stability import is_statically_stable
 
 
@@ -27,9 +27,42 @@ def hm_factor(box: BoxSpec, hm_resolution: int) -> int:
 
 
 class RandomPlacement:
-    """A uniformly random legal (orientation, position) (the paper's Random baseline)."""
+    """The paper's Random baseline: a random orientation and position, no search.
+
+    Draws an orientation that fits the walls and the box height, then a
+    uniformly random footprint position inside the walls, and lowers the object
+    there (exact landing height). The lid is not checked: a placement whose
+    top sticks out of the box is how this packer finds the box full (the
+    episode ends there, see episode.run_episode).
+    """
 
     name = "random"
+
+    def __init__(self, box: BoxSpec, seed: int = 0) -> None:
+        self._box = box
+        self._rng = np.random.default_rng(seed)
+
+    def choose(
+        self, box_heightmap: np.ndarray, heightmaps: Sequence[OrientedHeightmaps]
+    ) -> PlacementChoice | None:
+        rows, cols = box_heightmap.shape
+        fitting = [
+            o for o in heightmaps
+            if o.bottom.shape[0] <= rows and o.bottom.shape[1] <= cols and o.height <= self._box.height
+        ]
+        if not fitting:
+            return None
+        oriented = fitting[int(self._rng.integers(len(fitting)))]
+        h, w = oriented.bottom.shape
+        corner = (int(self._rng.integers(rows - h + 1)), int(self._rng.integers(cols - w + 1)))
+        z = local_landing_height(box_heightmap, oriented.bottom, corner)
+        return PlacementChoice(oriented, corner[0] + h // 2, corner[1] + w // 2, z, 0.0)
+
+
+class RandomLegalPlacement:
+    """A uniformly random legal (orientation, position): random, but never over the lid."""
+
+    name = "random-legal"
 
     def __init__(self, box: BoxSpec, seed: int = 0) -> None:
         self._box = box
