@@ -18,7 +18,13 @@ from packing_planner.box_heightmap import (
     validate_heightmap,
 )
 from packing_sim.config import OrientationConfig
-from packing_planner.landing import footprint_corner, landing_height_map, legal_mask, placement_pose
+from packing_planner.landing import (
+    footprint_corner,
+    landing_height_map,
+    landing_height_maps,
+    legal_mask,
+    placement_pose,
+)
 from packing_planner.object_heightmaps import oriented_heightmaps
 from packing_planner.orientations import orientation_set
 
@@ -194,6 +200,9 @@ def test_bowl_in_a_corner_matches_the_reference_exactly():
             landing[:crop_rows, :crop_cols][inside], corner_reference[inside]
         )
         assert len(np.unique(corner_reference[inside])) > 5
+    in_parallel = landing_height_maps(box_heightmap, [heightmaps.bottom for heightmaps in kept])
+    for heightmaps, landing in zip(kept, in_parallel, strict=True):
+        np.testing.assert_array_equal(landing, landing_height_map(box_heightmap, heightmaps.bottom))
 
 
 def test_footprint_larger_than_the_box_is_all_nan():

@@ -1,8 +1,9 @@
 """`packing bench-kernels`: times of the planner's kernels, measured side by side.
 
 Rows: heightmaps per object (all orientations), landing-height maps per object
-(all orientations; the level-set dilation kernel next to the plain numpy
-shift-and-max loop it replaces, with their ratio), one decision of each
+(all orientations; the level-set dilation kernel on one thread per core, next
+to the same kernel on one thread and the plain numpy shift-and-max loop it
+replaces, with their ratios), one decision of each
 heuristic placement policy on a half-full box, and one settle in PyBullet.
 """
 from __future__ import annotations
@@ -19,7 +20,7 @@ from packing_sim.simulator import PackingSimulator
 from .cases import physics_ready
 from packing_sim.config import PackingConfig
 from .episode import PolicyPlacer, case_heightmaps, run_episode
-from .landing import landing_height_map
+from .landing import landing_height_map, landing_height_maps
 from .methods import make_method
 from .object_heightmaps import instance_heightmaps
 from packing_msgs_py.plan import PackingPlan
@@ -94,18 +95,24 @@ def run_kernel_bench(config: PackingConfig, repeats: int = 5) -> str:
     finally:
         simulator.close()
 
-    fast, slow = [], []
+    fast, serial, slow = [], [], []
     for o in instances:
         oriented = instance_heightmaps(o, config)
-        fast.append(_best_of(lambda: [landing_height_map(box_heightmap, x.bottom) for x in oriented], repeats))
-        slow.append(_best_of(lambda: [landing_height_map_shift_loop(box_heightmap, x.bottom) for x in oriented], 1))
+        bottoms = [x.bottom for x in oriented]
+        fast.append(_best_of(lambda: landing_height_maps(box_heightmap, bottoms), repeats))
+        serial.append(_best_of(lambda: [landing_height_map(box_heightmap, b) for b in bottoms], repeats))
+        slow.append(_best_of(lambda: [landing_height_map_shift_loop(box_heightmap, b) for b in bottoms], 1))
         rows.append(
             (
                 f"landing maps, {len(oriented)} orientations, {o.model.name}",
-                f"{1e3 * fast[-1]:.1f} ms (numpy loop {1e3 * slow[-1]:.0f} ms, x{slow[-1] / fast[-1]:.1f})",
+                f"{1e3 * fast[-1]:.1f} ms (one thread {1e3 * serial[-1]:.0f} ms, numpy loop {1e3 * slow[-1]:.0f} ms)",
             )
         )
-    rows.append(("landing maps, mean per object", f"{1e3 * np.mean(fast):.1f} ms (x{np.mean(slow) / np.mean(fast):.1f} vs loop)"))
+    rows.append((
+        "landing maps, mean per object",
+        f"{1e3 * np.mean(fast):.1f} ms (x{np.mean(serial) / np.mean(fast):.1f} vs one thread, "
+        f"x{np.mean(slow) / np.mean(fast):.1f} vs loop)",
+    ))
 
     heuristics = [
         (f"HM decision at {config.heuristics.hm_resolution}x{config.heuristics.hm_resolution}",

@@ -7,6 +7,11 @@ for a footprint of h x w pixels, i.e. s = -floor(h/2) .. ceil(h/2)-1.
 
 from __future__ import annotations
 
+import os
+from concurrent.futures import ThreadPoolExecutor
+from functools import lru_cache
+from typing import Sequence
+
 import cv2
 import numpy as np
 
@@ -87,6 +92,22 @@ def landing_height_map(box_heightmap: np.ndarray, bottom: np.ndarray) -> np.ndar
 
     landing[inside_window] = inside
     return landing
+
+
+@lru_cache(maxsize=1)
+def _threads() -> ThreadPoolExecutor:
+    return ThreadPoolExecutor(max_workers=os.cpu_count() or 1, thread_name_prefix="landing")
+
+
+def landing_height_maps(box_heightmap: np.ndarray, bottoms: Sequence[np.ndarray]) -> list[np.ndarray]:
+    """landing_height_map of each bottom (e.g. every orientation), on one thread per core.
+
+    cv2.dilate releases the GIL, so the orientations run in parallel.
+    """
+    box_heightmap = np.ascontiguousarray(box_heightmap, dtype=np.float32)
+    if len(bottoms) < 2:
+        return [landing_height_map(box_heightmap, bottom) for bottom in bottoms]
+    return list(_threads().map(lambda bottom: landing_height_map(box_heightmap, bottom), bottoms))
 
 
 def over_lid(top_height: float, box_height: float) -> bool:

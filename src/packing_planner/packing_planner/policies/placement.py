@@ -11,7 +11,7 @@ from packing_sim.config import HeuristicConfig
 from ..landing import footprint_corner
 from ..object_heightmaps import OrientedHeightmaps
 from .base import PlacementChoice
-from .placement_search import hm_candidates, landing_maps, local_landing_height, refine_coarse
+from .placement_search import all_landing_maps, hm_candidates, landing_maps, local_landing_height, refine_coarse
 from .static_stability import is_statically_stable
 
 
@@ -71,7 +71,7 @@ class RandomLegalPlacement:
     def choose(
         self, box_heightmap: np.ndarray, heightmaps: Sequence[OrientedHeightmaps]
     ) -> PlacementChoice | None:
-        maps = [landing_maps(box_heightmap, oriented, self._box.height) for oriented in heightmaps]
+        maps = all_landing_maps(box_heightmap, heightmaps, self._box.height)
         counts = np.array([m.legal.sum() for m in maps], dtype=float)
         if counts.sum() == 0:
             return None

@@ -9,12 +9,13 @@ resolution, and its exact height is then computed locally.
 from __future__ import annotations
 
 from dataclasses import dataclass
+from typing import Sequence
 
 import cv2
 import numpy as np
 
 from ..box_heightmap import downsample_max
-from ..landing import landing_height_map, legal_mask
+from ..landing import landing_height_map, landing_height_maps, legal_mask
 from ..object_heightmaps import OrientedHeightmaps
 
 
@@ -31,6 +32,17 @@ def landing_maps(box_heightmap: np.ndarray, heightmaps: OrientedHeightmaps, box_
     """Full-resolution landing heights and the legality mask of one orientation."""
     landing = landing_height_map(box_heightmap, heightmaps.bottom)
     return LandingMaps(heightmaps, landing, legal_mask(landing, heightmaps.height, box_height))
+
+
+def all_landing_maps(
+    box_heightmap: np.ndarray, heightmaps: Sequence[OrientedHeightmaps], box_height: float
+) -> list[LandingMaps]:
+    """landing_maps of every orientation, computed in parallel."""
+    landings = landing_height_maps(box_heightmap, [oriented.bottom for oriented in heightmaps])
+    return [
+        LandingMaps(oriented, landing, legal_mask(landing, oriented.height, box_height))
+        for oriented, landing in zip(heightmaps, landings)
+    ]
 
 
 def local_landing_height(box_heightmap: np.ndarray, bottom: np.ndarray, corner: tuple[int, int]) -> float:
@@ -109,11 +121,13 @@ def hm_candidates(
     grid_y = (np.arange(cols)[None, :] + 0.5) * coarse_px
     bias = tie_break * (grid_x + grid_y)
     base = float(coarse_box.sum())
-    pooled, parts = [], []
-    for index, oriented in enumerate(heightmaps):
-        top, bottom = pool_object_heightmaps(oriented, factor) if factor > 1 else (oriented.top, oriented.bottom)
-        pooled.append((top, bottom))
-        landing = landing_height_map(coarse_box, bottom)
+    pooled = [
+        pool_object_heightmaps(oriented, factor) if factor > 1 else (oriented.top, oriented.bottom)
+        for oriented in heightmaps
+    ]
+    landings = [landing_height_map(coarse_box, bottom) for _top, bottom in pooled]  # small maps: threads cost more
+    parts = []
+    for index, (oriented, (top, bottom), landing) in enumerate(zip(heightmaps, pooled, landings)):
         legal = legal_mask(landing, oriented.height, box_height)
         if not legal.any():
             continue
