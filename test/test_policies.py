@@ -135,7 +135,7 @@ def test_coarse_hm_landing_bounds_the_exact_one_from_above():
     assert candidates.score.size > 0
     assert np.all(np.diff(candidates.score) >= 0)
     for k in range(0, candidates.score.size, 97):
-        row, col, z = refine_coarse(box, oriented, pooled[0][1], candidates.row[k], candidates.col[k], 4)
+        row, col, z = refine_coarse(box, oriented, pooled[0].bottom, candidates.row[k], candidates.col[k], 4)
         assert z <= candidates.z[k] + 1e-6
         assert z == pytest.approx(float(landing_height_map(box, bottom)[row, col]), abs=1e-6)
 

@@ -10,7 +10,7 @@ import multiprocessing
 import queue
 import time
 from concurrent.futures import ProcessPoolExecutor
-from dataclasses import asdict
+from dataclasses import asdict, replace
 from typing import Any, Sequence
 
 import numpy as np
@@ -49,12 +49,14 @@ def _run_case(
         sequence, policy = make_method(method, config, seed=case_seed)
         plan = PackingPlan(method=method, set_name=set_name, seed=case_seed, items=len(case))
         simulator = _worker["simulator"]
+        # fresh copies: no method reuses the level splits and pooled maps another one cached
+        fresh = {key: [replace(oriented) for oriented in maps] for key, maps in heightmaps.items()}
         start = time.perf_counter()
         simulator.reset()
         run_episode(
             case,
             sequence,
-            PolicyPlacer(policy, heightmaps, config.box.pixel_size),
+            PolicyPlacer(policy, fresh, config.box.pixel_size),
             simulator,
             config,
             plan,

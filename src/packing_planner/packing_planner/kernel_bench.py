@@ -3,12 +3,14 @@
 Rows: heightmaps per object (all orientations), landing-height maps per object
 (all orientations; the level-set dilation kernel on one thread per core, next
 to the same kernel on one thread and the plain numpy shift-and-max loop it
-replaces, with their ratios), one decision of each
+replaces, with their ratios; the per-object split of the bottoms by level is
+timed on its own row), one decision of each
 heuristic placement policy on a half-full box, and one settle in PyBullet.
 """
 from __future__ import annotations
 
 import statistics
+from dataclasses import replace
 import time
 from typing import Callable
 
@@ -20,6 +22,7 @@ from packing_sim.simulator import PackingSimulator
 from .cases import physics_ready
 from packing_sim.config import PackingConfig
 from .episode import PolicyPlacer, case_heightmaps, run_episode
+from .bottom_levels import bottom_levels
 from .landing import landing_height_map, landing_height_maps
 from .methods import make_method
 from .object_heightmaps import instance_heightmaps
@@ -95,12 +98,14 @@ def run_kernel_bench(config: PackingConfig, repeats: int = 5) -> str:
     finally:
         simulator.close()
 
-    fast, serial, slow = [], [], []
+    fast, serial, slow, split = [], [], [], []
     for o in instances:
         oriented = instance_heightmaps(o, config)
         bottoms = [x.bottom for x in oriented]
-        fast.append(_best_of(lambda: landing_height_maps(box_heightmap, bottoms), repeats))
-        serial.append(_best_of(lambda: [landing_height_map(box_heightmap, b) for b in bottoms], repeats))
+        split.append(_best_of(lambda: [bottom_levels(b) for b in bottoms], repeats))
+        levels = [x.levels for x in oriented]
+        fast.append(_best_of(lambda: landing_height_maps(box_heightmap, levels), repeats))
+        serial.append(_best_of(lambda: [landing_height_map(box_heightmap, x) for x in levels], repeats))
         slow.append(_best_of(lambda: [landing_height_map_shift_loop(box_heightmap, b) for b in bottoms], 1))
         rows.append(
             (
@@ -113,6 +118,7 @@ def run_kernel_bench(config: PackingConfig, repeats: int = 5) -> str:
         f"{1e3 * np.mean(fast):.1f} ms (x{np.mean(serial) / np.mean(fast):.1f} vs one thread, "
         f"x{np.mean(slow) / np.mean(fast):.1f} vs loop)",
     ))
+    rows.append(("bottom split by level, all orientations (once per object)", f"{1e3 * np.mean(split):.1f} ms"))
 
     heuristics = [
         (f"HM decision at {config.heuristics.hm_resolution}x{config.heuristics.hm_resolution}",
@@ -122,8 +128,12 @@ def run_kernel_bench(config: PackingConfig, repeats: int = 5) -> str:
     ]
     oriented_sets = [instance_heightmaps(o, config) for o in instances]
     for label, policy in heuristics:
-        times = [_best_of(lambda s=s: policy.choose(box_heightmap, s), repeats) for s in oriented_sets]
-        rows.append((f"{label} (mean per object, half-full box)", f"{1e3 * np.mean(times):.1f} ms"))
+        # first decision for an object: its pooled maps and level splits are not cached yet
+        cold = [_best_of(lambda s=s: policy.choose(box_heightmap, [replace(x) for x in s]), repeats)
+                for s in oriented_sets]
+        warm = [_best_of(lambda s=s: policy.choose(box_heightmap, s), repeats) for s in oriented_sets]
+        rows.append((f"{label} (mean per object, half-full box)",
+                     f"{1e3 * np.mean(warm):.1f} ms ({1e3 * np.mean(cold):.1f} ms for an object's first)"))
     rows.append((f"settle one object in PyBullet (median of {len(settles)})", f"{1e3 * statistics.median(settles):.0f} ms"))
 
     width = max(len(r[0]) for r in rows)

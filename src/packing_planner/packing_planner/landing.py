@@ -15,6 +15,7 @@ from typing import Sequence
 import cv2
 import numpy as np
 
+from packing_planner.bottom_levels import BottomLevels, bottom_levels
 from packing_planner.object_heightmaps import OrientedHeightmaps
 
 _LEGAL_TOLERANCE = 1e-9  # m, slack on the lid test
@@ -25,24 +26,7 @@ def footprint_corner(row: int, col: int, footprint_shape: tuple[int, int]) -> tu
     return row - footprint_shape[0] // 2, col - footprint_shape[1] // 2
 
 
-def _check_bottom(bottom: np.ndarray) -> np.ndarray:
-    bottom = np.asarray(bottom, dtype=np.float32)
-    if bottom.ndim != 2:
-        raise ValueError(f"bottom heightmap must be 2-D, got shape {bottom.shape}")
-    footprint = np.isfinite(bottom)
-    if not footprint.any():
-        raise ValueError("bottom heightmap has no finite pixel: the object has an empty footprint")
-    if np.isnan(bottom).any() or (bottom == -np.inf).any():
-        raise ValueError("bottom heightmap may hold only finite heights and +inf (no object)")
-    if float(bottom[footprint].min()) != 0.0:
-        raise ValueError(
-            f"bottom heightmap must be measured from the object's lowest point (minimum 0), "
-            f"got minimum {float(bottom[footprint].min())}"
-        )
-    return bottom
-
-
-def landing_height_map(box_heightmap: np.ndarray, bottom: np.ndarray) -> np.ndarray:
+def landing_height_map(box_heightmap: np.ndarray, bottom: np.ndarray | BottomLevels) -> np.ndarray:
     """Height of the object's lowest point at first contact, per footprint-centre pixel.
 
     z[row, col] = max over footprint pixels (s, t) of
@@ -51,13 +35,14 @@ def landing_height_map(box_heightmap: np.ndarray, bottom: np.ndarray) -> np.ndar
     bottom is 0 at the lowest point and the box heightmap is >= 0, z >= 0.
 
     Exact and fast: z = max over the distinct bottom levels v of the grey
-    dilation of the box heightmap by the flat mask {bottom == v}, minus v; each
-    dilation is one cv2.dilate with an arbitrary flat kernel.
+    dilation of the box heightmap by the flat mask {bottom == v}, minus v, each
+    mask split into rectangles and a residual (see bottom_levels). Pass the
+    split (OrientedHeightmaps.levels) to reuse it across calls.
     """
+    levels = bottom if isinstance(bottom, BottomLevels) else bottom_levels(bottom)
     box_heightmap = np.ascontiguousarray(box_heightmap, dtype=np.float32)
-    bottom = _check_bottom(bottom)
     box_rows, box_cols = box_heightmap.shape
-    foot_rows, foot_cols = bottom.shape
+    foot_rows, foot_cols = levels.shape
     landing = np.full((box_rows, box_cols), np.nan, dtype=np.float32)
     valid_rows, valid_cols = box_rows - foot_rows + 1, box_cols - foot_cols + 1
     if valid_rows <= 0 or valid_cols <= 0:
@@ -76,19 +61,19 @@ def landing_height_map(box_heightmap: np.ndarray, bottom: np.ndarray) -> np.ndar
 
     # inside[i, j] is the landing height with the footprint's corner at box pixel (i, j).
     inside = np.full((valid_rows, valid_cols), -np.inf, dtype=np.float32)
-    for level in np.unique(bottom[np.isfinite(bottom)]):
-        mask_rows, mask_cols = np.nonzero(bottom == level)
-        row0, col0 = mask_rows.min(), mask_cols.min()
-        kernel = np.zeros((mask_rows.max() - row0 + 1, mask_cols.max() - col0 + 1), dtype=np.uint8)
-        kernel[mask_rows - row0, mask_cols - col0] = 1
-        # With the anchor at the kernel's (0, 0), dilate(src)[i, j] = max over kernel (a, b) of
-        # src[i + a, j + b]; src is cut so that no output pixel we keep reads past its border.
-        source = box_heightmap[
-            row0 : row0 + valid_rows + kernel.shape[0] - 1,
-            col0 : col0 + valid_cols + kernel.shape[1] - 1,
-        ]
-        dilated = cv2.dilate(source, kernel, anchor=(0, 0), borderType=cv2.BORDER_REPLICATE)
-        np.maximum(inside, dilated[:valid_rows, :valid_cols] - level, out=inside)
+    for part in levels.parts:
+        kernels = [((row, col), np.ones((rows, cols), np.uint8)) for row, col, rows, cols in part.rectangles]
+        if part.mask is not None:
+            kernels.append((part.mask_corner, part.mask))
+        for (row, col), kernel in kernels:
+            # With the anchor at the kernel's (0, 0), dilate(src)[i, j] = max over kernel (a, b) of
+            # src[i + a, j + b]; src is cut so that no output pixel we keep reads past its border.
+            source = box_heightmap[
+                row : row + valid_rows + kernel.shape[0] - 1,
+                col : col + valid_cols + kernel.shape[1] - 1,
+            ]
+            dilated = cv2.dilate(source, kernel, anchor=(0, 0), borderType=cv2.BORDER_REPLICATE)
+            np.maximum(inside, dilated[:valid_rows, :valid_cols] - part.level, out=inside)
 
     landing[inside_window] = inside
     return landing
@@ -96,10 +81,13 @@ def landing_height_map(box_heightmap: np.ndarray, bottom: np.ndarray) -> np.ndar
 
 @lru_cache(maxsize=1)
 def _threads() -> ThreadPoolExecutor:
-    return ThreadPoolExecutor(max_workers=os.cpu_count() or 1, thread_name_prefix="landing")
+    cores = len(os.sched_getaffinity(0)) if hasattr(os, "sched_getaffinity") else os.cpu_count() or 1
+    return ThreadPoolExecutor(max_workers=cores, thread_name_prefix="landing")
 
 
-def landing_height_maps(box_heightmap: np.ndarray, bottoms: Sequence[np.ndarray]) -> list[np.ndarray]:
+def landing_height_maps(
+    box_heightmap: np.ndarray, bottoms: Sequence[np.ndarray | BottomLevels]
+) -> list[np.ndarray]:
     """landing_height_map of each bottom (e.g. every orientation), on one thread per core.
 
     cv2.dilate releases the GIL, so the orientations run in parallel.

@@ -12,12 +12,14 @@ footprint of at least one pixel.
 from __future__ import annotations
 
 from dataclasses import dataclass
+from functools import cached_property
 from typing import Sequence
 
 import numpy as np
 import trimesh
 
 from packing_sim.config import PackingConfig
+from packing_planner.bottom_levels import BottomLevels, bottom_levels
 from packing_planner.orientations import Orientation, orientation_set
 from packing_sim.object_model import ObjectInstance
 from packing_sim.object_views import ObjectHeightmapError, check_mesh_inputs, surface_columns
@@ -50,6 +52,34 @@ class OrientedHeightmaps:
     def footprint(self) -> np.ndarray:
         """bool (h, w): pixels the object covers."""
         return np.isfinite(self.bottom)
+
+    @cached_property
+    def levels(self) -> BottomLevels:
+        """The bottom split by level for the landing-height kernel (computed once)."""
+        return bottom_levels(self.bottom)
+
+    def pooled(self, factor: int) -> OrientedHeightmaps:
+        """These heightmaps at 1/factor resolution, top max-pooled and bottom min-pooled (cached).
+
+        Conservative: a landing height computed with them bounds the exact one
+        from above. The corner frame and its offsets stay the same.
+        """
+        cache = self.__dict__.setdefault("_pooled", {})  # frozen: like cached_property, write __dict__
+        if factor not in cache:
+            h, w = self.bottom.shape
+            rows, cols = -(-h // factor), -(-w // factor)
+            top = np.zeros((rows * factor, cols * factor), np.float32)
+            bottom = np.full((rows * factor, cols * factor), np.inf, np.float32)
+            top[:h, :w] = self.top
+            bottom[:h, :w] = self.bottom
+            cache[factor] = OrientedHeightmaps(
+                self.orientation,
+                top.reshape(rows, factor, cols, factor).max(axis=(1, 3)),
+                bottom.reshape(rows, factor, cols, factor).min(axis=(1, 3)),
+                self.origin_offset,
+                self.com_offset,
+            )
+        return cache[factor]
 
 
 

@@ -26,21 +26,25 @@ def hm_factor(box: BoxSpec, hm_resolution: int) -> int:
     return box.resolution // hm_resolution
 
 
-class RandomPlacement:
+class _SeededPlacement:
+    """A randomised placement policy: the box and a seeded generator."""
+
+    def __init__(self, box: BoxSpec, seed: int = 0) -> None:
+        self._box = box
+        self._rng = np.random.default_rng(seed)
+
+
+class RandomPlacement(_SeededPlacement):
     """The paper's Random baseline: a random orientation and position, no search.
 
     Draws an orientation that fits the walls and the box height, then a
     uniformly random footprint position inside the walls, and lowers the object
     there (exact landing height). The lid is not checked: a placement whose
-    top sticks out of the box is how this packer finds the box full (the
-    episode ends there, see episode.run_episode).
+    top sticks out of the box is not made, and that object is left out (see
+    episode.run_episode).
     """
 
     name = "random"
-
-    def __init__(self, box: BoxSpec, seed: int = 0) -> None:
-        self._box = box
-        self._rng = np.random.default_rng(seed)
 
     def choose(
         self, box_heightmap: np.ndarray, heightmaps: Sequence[OrientedHeightmaps]
@@ -59,14 +63,10 @@ class RandomPlacement:
         return PlacementChoice(oriented, corner[0] + h // 2, corner[1] + w // 2, z, 0.0)
 
 
-class RandomLegalPlacement:
+class RandomLegalPlacement(_SeededPlacement):
     """A uniformly random legal (orientation, position): random, but never over the lid."""
 
     name = "random-legal"
-
-    def __init__(self, box: BoxSpec, seed: int = 0) -> None:
-        self._box = box
-        self._rng = np.random.default_rng(seed)
 
     def choose(
         self, box_heightmap: np.ndarray, heightmaps: Sequence[OrientedHeightmaps]
@@ -120,7 +120,7 @@ class HeightmapMinimization:
         row, col, z = refine_coarse(
             box_heightmap,
             heightmaps[index],
-            pooled[index][1],
+            pooled[index].bottom,
             int(candidates.row[k]),
             int(candidates.col[k]),
             self._factor,

@@ -30,7 +30,7 @@ class LandingMaps:
 
 def landing_maps(box_heightmap: np.ndarray, heightmaps: OrientedHeightmaps, box_height: float) -> LandingMaps:
     """Full-resolution landing heights and the legality mask of one orientation."""
-    landing = landing_height_map(box_heightmap, heightmaps.bottom)
+    landing = landing_height_map(box_heightmap, heightmaps.levels)
     return LandingMaps(heightmaps, landing, legal_mask(landing, heightmaps.height, box_height))
 
 
@@ -38,7 +38,7 @@ def all_landing_maps(
     box_heightmap: np.ndarray, heightmaps: Sequence[OrientedHeightmaps], box_height: float
 ) -> list[LandingMaps]:
     """landing_maps of every orientation, computed in parallel."""
-    landings = landing_height_maps(box_heightmap, [oriented.bottom for oriented in heightmaps])
+    landings = landing_height_maps(box_heightmap, [oriented.levels for oriented in heightmaps])
     return [
         LandingMaps(oriented, landing, legal_mask(landing, oriented.height, box_height))
         for oriented, landing in zip(heightmaps, landings)
@@ -53,19 +53,6 @@ def local_landing_height(box_heightmap: np.ndarray, bottom: np.ndarray, corner: 
     if patch.shape != bottom.shape:
         raise ValueError(f"footprint at corner {corner} leaves the heightmap")
     return float(np.max(patch - bottom))
-
-
-def pool_object_heightmaps(heightmaps: OrientedHeightmaps, factor: int) -> tuple[np.ndarray, np.ndarray]:
-    """(top, bottom) at 1/factor resolution: top max-pooled, bottom min-pooled (conservative)."""
-    h, w = heightmaps.bottom.shape
-    rows, cols = -(-h // factor), -(-w // factor)
-    top = np.zeros((rows * factor, cols * factor), np.float32)
-    bottom = np.full((rows * factor, cols * factor), np.inf, np.float32)
-    top[:h, :w] = heightmaps.top
-    bottom[:h, :w] = heightmaps.bottom
-    top = top.reshape(rows, factor, cols, factor).max(axis=(1, 3))
-    bottom = bottom.reshape(rows, factor, cols, factor).min(axis=(1, 3))
-    return top, bottom
 
 
 def footprint_sums(box_heightmap: np.ndarray, footprint: np.ndarray) -> np.ndarray:
@@ -112,7 +99,7 @@ def hm_candidates(
     placement's centre and top the object's resulting top height, in metres:
     among equal sums (every orientation of a cuboid adds the same sum) it
     prefers low placements, then the bottom-left corner.
-    Also returns the pooled (top, bottom) of every orientation.
+    Also returns the pooled heightmaps of every orientation.
     """
     coarse_box = downsample_max(box_heightmap, factor) if factor > 1 else box_heightmap
     coarse_px = pixel_size * factor
@@ -121,13 +108,11 @@ def hm_candidates(
     grid_y = (np.arange(cols)[None, :] + 0.5) * coarse_px
     bias = tie_break * (grid_x + grid_y)
     base = float(coarse_box.sum())
-    pooled = [
-        pool_object_heightmaps(oriented, factor) if factor > 1 else (oriented.top, oriented.bottom)
-        for oriented in heightmaps
-    ]
-    landings = [landing_height_map(coarse_box, bottom) for _top, bottom in pooled]  # small maps: threads cost more
+    pooled = [oriented.pooled(factor) if factor > 1 else oriented for oriented in heightmaps]
     parts = []
-    for index, (oriented, (top, bottom), landing) in enumerate(zip(heightmaps, pooled, landings)):
+    for index, (oriented, coarse) in enumerate(zip(heightmaps, pooled)):
+        top, bottom = coarse.top, coarse.bottom
+        landing = landing_height_map(coarse_box, coarse.levels)  # small maps: threads would cost more
         legal = legal_mask(landing, oriented.height, box_height)
         if not legal.any():
             continue
