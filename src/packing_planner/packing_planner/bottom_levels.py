@@ -43,7 +43,7 @@ class BottomLevels:
     parts: tuple[LevelPart, ...]
 
 
-def check_bottom(bottom: np.ndarray) -> np.ndarray:
+def _check_bottom(bottom: np.ndarray) -> np.ndarray:
     """float32 bottom: finite heights from 0 up where the object is, +inf elsewhere."""
     bottom = np.asarray(bottom, dtype=np.float32)
     if bottom.ndim != 2:
@@ -63,7 +63,7 @@ def check_bottom(bottom: np.ndarray) -> np.ndarray:
 
 def bottom_levels(bottom: np.ndarray) -> BottomLevels:
     """Split a bottom heightmap into per-level rectangles and residual masks."""
-    bottom = check_bottom(bottom)
+    bottom = _check_bottom(bottom)
     rows, cols = np.nonzero(np.isfinite(bottom))
     values = bottom[rows, cols]
     order = np.lexsort((cols, rows, values))

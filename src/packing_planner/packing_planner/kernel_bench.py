@@ -10,8 +10,8 @@ heuristic placement policy on a half-full box, and one settle in PyBullet.
 from __future__ import annotations
 
 import statistics
-from dataclasses import replace
 import time
+from dataclasses import replace
 from typing import Callable
 
 import numpy as np
@@ -131,6 +131,8 @@ def run_kernel_bench(config: PackingConfig, repeats: int = 5) -> str:
         # first decision for an object: its pooled maps and level splits are not cached yet
         cold = [_best_of(lambda s=s: policy.choose(box_heightmap, [replace(x) for x in s]), repeats)
                 for s in oriented_sets]
+        for s in oriented_sets:
+            policy.choose(box_heightmap, s)  # fills the caches that the warm timing reuses
         warm = [_best_of(lambda s=s: policy.choose(box_heightmap, s), repeats) for s in oriented_sets]
         rows.append((f"{label} (mean per object, half-full box)",
                      f"{1e3 * np.mean(warm):.1f} ms ({1e3 * np.mean(cold):.1f} ms for an object's first)"))
