@@ -5,8 +5,8 @@ import math
 import pytest
 import trimesh
 
-from packing_planner.benchmark import format_table, mean_ci95, run_benchmark
-from packing_planner.cases import load_set
+from packing_planner.evaluation.benchmark import format_table, mean_ci95, run_benchmark
+from packing_planner.evaluation.cases import load_set
 from packing_planner.cli import main
 from packing_sim.config import PackingConfig
 

@@ -5,8 +5,8 @@ from hypothesis import given, settings
 from hypothesis import strategies as st
 from hypothesis.extra.numpy import arrays
 
-from packing_planner.bottom_levels import BottomHeightmapError, bottom_levels
-from packing_planner.landing import landing_height_map
+from packing_planner.geometry.bottom_levels import BottomHeightmapError, bottom_levels
+from packing_planner.geometry.landing import landing_height_map
 
 
 def rebuild(levels) -> np.ndarray:

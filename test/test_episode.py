@@ -8,12 +8,12 @@ import numpy as np
 import pytest
 import trimesh
 
-from packing_planner.box_heightmap import place_on_heightmap
-from packing_planner.cases import load_set, physics_ready
+from packing_planner.geometry.box_heightmap import place_on_heightmap
+from packing_planner.evaluation.cases import load_set, physics_ready
 from packing_planner.cli import main
-from packing_planner.episode import PolicyPlacer, case_heightmaps, run_episode
-from packing_planner.methods import make_method
-from packing_planner.planning import plan_case
+from packing_planner.evaluation.episode import PolicyPlacer, case_heightmaps, run_episode
+from packing_planner.policies.methods import make_method
+from packing_planner.evaluation.planning import plan_case
 from packing_msgs_py.plan import PackingPlan
 from packing_sim.config import BoxSpec, PackingConfig
 from packing_sim.object_model import ObjectInstance

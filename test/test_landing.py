@@ -11,22 +11,22 @@ from hypothesis import strategies as st
 from hypothesis.extra.numpy import arrays
 from scipy.spatial.transform import Rotation
 
-from packing_planner.box_heightmap import (
+from packing_planner.geometry.box_heightmap import (
     HeightmapError,
     downsample_max,
     place_on_heightmap,
     validate_heightmap,
 )
 from packing_sim.config import OrientationConfig
-from packing_planner.landing import (
+from packing_planner.geometry.landing import (
     footprint_corner,
     landing_height_map,
     landing_height_maps,
     legal_mask,
     placement_pose,
 )
-from packing_planner.object_heightmaps import oriented_heightmaps
-from packing_planner.orientations import orientation_set
+from packing_planner.geometry.object_heightmaps import oriented_heightmaps
+from packing_planner.geometry.orientations import orientation_set
 
 PIXEL = 0.002
 QUANTUM = 0.001

@@ -6,12 +6,12 @@ import numpy as np
 import pytest
 import trimesh
 
-from packing_planner.box_heightmap import downsample_max, place_on_heightmap
+from packing_planner.geometry.box_heightmap import downsample_max, place_on_heightmap
 from packing_sim.config import ObjectiveWeights, OrientationConfig
-from packing_planner.landing import landing_height_map
-from packing_planner.metrics import compactness, objective, pyramidality, stability_rate
-from packing_planner.object_heightmaps import oriented_heightmaps
-from packing_planner.orientations import orientation_set
+from packing_planner.geometry.landing import landing_height_map
+from packing_planner.evaluation.metrics import compactness, objective, pyramidality, stability_rate
+from packing_planner.geometry.object_heightmaps import oriented_heightmaps
+from packing_planner.geometry.orientations import orientation_set
 from packing_sim.config import BoxSpec
 
 BOX = BoxSpec()

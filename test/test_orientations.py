@@ -6,7 +6,7 @@ import numpy as np
 from scipy.spatial.transform import Rotation
 
 from packing_sim.config import OrientationConfig
-from packing_planner.orientations import euler_to_matrix, matrix_to_quaternion, orientation_set
+from packing_planner.geometry.orientations import euler_to_matrix, matrix_to_quaternion, orientation_set
 
 
 def _axis_rotation(axis: int, angle: float) -> np.ndarray:

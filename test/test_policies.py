@@ -3,11 +3,11 @@ import numpy as np
 import pytest
 
 from packing_sim.config import HeuristicConfig, OrientationConfig, PackingConfig
-from packing_planner.box_heightmap import place_on_heightmap
-from packing_planner.landing import footprint_corner, landing_height_map
-from packing_planner.methods import METHODS, UnknownMethodError, make_method, method_parts
-from packing_planner.object_heightmaps import OrientedHeightmaps
-from packing_planner.orientations import orientation_set
+from packing_planner.geometry.box_heightmap import place_on_heightmap
+from packing_planner.geometry.landing import footprint_corner, landing_height_map
+from packing_planner.policies.methods import METHODS, UnknownMethodError, make_method, method_parts
+from packing_planner.geometry.object_heightmaps import OrientedHeightmaps
+from packing_planner.geometry.orientations import orientation_set
 from packing_planner.policies.base import PackingState
 from packing_planner.policies.placement import (
     HeightmapMinimization,

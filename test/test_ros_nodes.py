@@ -27,10 +27,10 @@ from packing_msgs.srv import ApplyPlacement, PlanPacking, PlanPlacement, ResetSc
 from rcl_interfaces.srv import GetParameters  # noqa: E402
 
 from packing_msgs_py import heightmap_to_image  # noqa: E402
-from packing_planner.bringup import Bringup  # noqa: E402
-from packing_planner.planning import plan_case  # noqa: E402
-from packing_planner.remote import without_views  # noqa: E402
-from packing_planner.ros_cli import ClientSession, RosCliError, call_service, echo_topic, spec_request  # noqa: E402
+from packing_planner.ros.bringup import Bringup  # noqa: E402
+from packing_planner.evaluation.planning import plan_case  # noqa: E402
+from packing_planner.ros.remote import without_views  # noqa: E402
+from packing_planner.ros.client_tools import ClientSession, RosCliError, call_service, echo_topic, spec_request  # noqa: E402
 from packing_sim.case_spec import CaseSpec, build_case  # noqa: E402
 from packing_sim.config import ConfigError, PackingConfig  # noqa: E402
 from packing_sim.ros_config import flatten_config, unflatten_config  # noqa: E402

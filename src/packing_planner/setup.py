@@ -20,8 +20,8 @@ setup(
     entry_points={
         "console_scripts": [
             'packing = packing_planner.cli:main',
-            'manager_node = packing_planner.manager_node:main',
-            'worker_node = packing_planner.worker_node:main',
+            'manager_node = packing_planner.ros.manager_node:main',
+            'worker_node = packing_planner.ros.worker_node:main',
         ],
     },
 )

@@ -16,7 +16,7 @@ from packing_sim.object_model import MeshError
 from packing_sim.mesh_sources import ObjectSourceError
 
 from packing_sim.config import ConfigError, PackingConfig, load_config
-from .methods import BEST_HEURISTIC, PLACEMENTS, SEQUENCES, UnknownMethodError, method_parts
+from packing_planner.policies.methods import BEST_HEURISTIC, PLACEMENTS, SEQUENCES, UnknownMethodError, method_parts
 
 LOG = logging.getLogger("packing")
 DEFAULT_METHODS = "random,bbox-hm,packit,stable-hm"
@@ -40,7 +40,7 @@ def _add_common(parser: argparse.ArgumentParser) -> None:
 
 def _load(config: PackingConfig, args: argparse.Namespace):
     """The set's models; every mesh left out is reported on stderr with its reason."""
-    from .cases import load_set
+    from packing_planner.evaluation.cases import load_set
 
     pool, models = load_set(config, args.set, args.objects, args.mesh_scale, args.workers, progress=True)
     for error in pool.errors:
@@ -59,8 +59,8 @@ def cmd_objects(args: argparse.Namespace) -> int:
 
 
 def cmd_plan(args: argparse.Namespace) -> int:
-    from .cases import prepare_case
-    from .planning import plan_case, write_plan_json, write_plan_png
+    from packing_planner.evaluation.cases import prepare_case
+    from packing_planner.evaluation.planning import plan_case, write_plan_json, write_plan_png
 
     config = _config(args)
     method_parts(args.method)  # fail on a typo before any work
@@ -84,8 +84,8 @@ def cmd_plan(args: argparse.Namespace) -> int:
 
 
 def cmd_benchmark(args: argparse.Namespace) -> int:
-    from .benchmark import format_table, run_benchmark
-    from .render import save_benchmark_png
+    from packing_planner.evaluation.benchmark import format_table, run_benchmark
+    from packing_planner.evaluation.render import save_benchmark_png
 
     config = _config(args)
     methods = [m.strip() for m in args.methods.split(",") if m.strip()]
@@ -107,7 +107,7 @@ def cmd_benchmark(args: argparse.Namespace) -> int:
 
 
 def cmd_bench_kernels(args: argparse.Namespace) -> int:
-    from .kernel_bench import run_kernel_bench
+    from packing_planner.evaluation.kernel_bench import run_kernel_bench
 
     print(run_kernel_bench(_config(args), repeats=args.repeats))
     return 0
@@ -115,7 +115,7 @@ def cmd_bench_kernels(args: argparse.Namespace) -> int:
 
 def cmd_demo(args: argparse.Namespace) -> int:
     """Bring the nodes up, call /plan_packing, echo the placements, write plan.json and plan.png."""
-    from .ros_demo import run_ros_demo
+    from packing_planner.ros.demo import run_ros_demo
 
     run_ros_demo(args.out, items=args.items, seed=args.seed, method=args.method, config_file=args.config)
     return 0
@@ -123,8 +123,8 @@ def cmd_demo(args: argparse.Namespace) -> int:
 
 def _ros_errors(command):
     """Run a ROS subcommand; its BringupError/RosCliError become an error line and exit code 1."""
-    from .bringup import BringupError
-    from .ros_cli import RosCliError
+    from packing_planner.ros.bringup import BringupError
+    from packing_planner.ros.client_tools import RosCliError
 
     def run(args: argparse.Namespace) -> int:
         try:
@@ -146,7 +146,7 @@ def _case_spec(args: argparse.Namespace):
 
 
 def cmd_bringup(args: argparse.Namespace) -> int:
-    from .bringup import run_bringup
+    from packing_planner.ros.bringup import run_bringup
 
     parameters = {}
     for item in args.param:
@@ -162,19 +162,19 @@ def cmd_bringup(args: argparse.Namespace) -> int:
 
 
 def cmd_call(args: argparse.Namespace) -> int:
-    from .ros_cli import call_service
+    from packing_planner.ros.client_tools import call_service
 
     return call_service(args.service, _case_spec(args), args.method, args.time_budget, args.timeout)
 
 
 def cmd_echo(args: argparse.Namespace) -> int:
-    from .ros_cli import echo_topic
+    from packing_planner.ros.client_tools import echo_topic
 
     return echo_topic(args.topic, args.count, args.timeout)
 
 
 def cmd_bench_ros(args: argparse.Namespace) -> int:
-    from .ros_cli import bench_ros
+    from packing_planner.ros.client_tools import bench_ros
 
     bench_ros(args.config, _case_spec(args), args.method, args.repeats)
     return 0

@@ -7,7 +7,7 @@ watertight. The mesh vertices inside each pixel's column count too: they make
 thin parts and tips between pixel centres show, put the object's lowest point
 into its bottom heightmap and give even a tiny object a footprint of at least
 one pixel. The principal views describe an object to the sequence planner; the
-per-orientation top/bottom heightmaps (packing_planner.object_heightmaps) use
+per-orientation top/bottom heightmaps (packing_planner.geometry.object_heightmaps) use
 the same columns.
 """
 from __future__ import annotations

@@ -13,7 +13,7 @@ import numpy as np
 
 from packing_sim.object_model import ObjectInstance
 
-from ..object_heightmaps import OrientedHeightmaps
+from packing_planner.geometry.object_heightmaps import OrientedHeightmaps
 
 
 @dataclass(frozen=True)

@@ -8,11 +8,11 @@ import numpy as np
 from packing_sim.config import BoxSpec
 
 from packing_sim.config import HeuristicConfig
-from ..landing import footprint_corner
-from ..object_heightmaps import OrientedHeightmaps
-from .base import PlacementChoice
-from .placement_search import all_landing_maps, hm_candidates, landing_maps, local_landing_height, refine_coarse
-from .static_stability import is_statically_stable
+from packing_planner.geometry.landing import footprint_corner
+from packing_planner.geometry.object_heightmaps import OrientedHeightmaps
+from packing_planner.policies.base import PlacementChoice
+from packing_planner.policies.placement_search import all_landing_maps, hm_candidates, landing_maps, local_landing_height, refine_coarse
+from packing_planner.policies.static_stability import is_statically_stable
 
 
 def hm_factor(box: BoxSpec, hm_resolution: int) -> int:

@@ -14,9 +14,9 @@ from typing import Sequence
 import cv2
 import numpy as np
 
-from ..box_heightmap import downsample_max
-from ..landing import landing_height_map, landing_height_maps, legal_mask
-from ..object_heightmaps import OrientedHeightmaps
+from packing_planner.geometry.box_heightmap import downsample_max
+from packing_planner.geometry.landing import landing_height_map, landing_height_maps, legal_mask
+from packing_planner.geometry.object_heightmaps import OrientedHeightmaps
 
 
 @dataclass(frozen=True)

@@ -5,7 +5,7 @@ import numpy as np
 
 from packing_sim.object_model import ObjectInstance
 
-from .base import PackingState
+from packing_planner.policies.base import PackingState
 
 
 class RandomSequence:

@@ -18,7 +18,7 @@ import math
 import cv2
 import numpy as np
 
-from ..object_heightmaps import OrientedHeightmaps
+from packing_planner.geometry.object_heightmaps import OrientedHeightmaps
 
 
 def tipping_angle(

@@ -209,8 +209,8 @@ def bench_ros(config_file: str | None, spec: CaseSpec, method: str, repeats: int
     from packing_sim.case_spec import build_case
     from packing_sim.config import load_config
 
-    from .bringup import Bringup
-    from .planning import plan_case
+    from packing_planner.ros.bringup import Bringup
+    from packing_planner.evaluation.planning import plan_case
 
     config = load_config(config_file)
     specs = [dataclasses.replace(spec, seed=spec.seed + run) for run in range(max(1, repeats))]

@@ -52,11 +52,11 @@ from packing_sim.config import BoxSpec, ConfigError, PackingConfig
 from packing_sim.object_model import ObjectInstance
 from packing_sim.ros_config import declare_config_parameters, declare_node_parameter
 
-from .box_heightmap import HeightmapError, validate_heightmap
-from .episode import run_episode
-from .methods import BEST_HEURISTIC, SEQUENCES, UnknownMethodError, method_parts
-from .policies.base import PackingState, SequencePolicy
-from .remote import RemoteCallError, RemotePlacer, RemoteRequestError, RemoteSimulator, ServiceCaller, catalog_instance
+from packing_planner.geometry.box_heightmap import HeightmapError, validate_heightmap
+from packing_planner.evaluation.episode import run_episode
+from packing_planner.policies.methods import BEST_HEURISTIC, SEQUENCES, UnknownMethodError, method_parts
+from packing_planner.policies.base import PackingState, SequencePolicy
+from packing_planner.ros.remote import RemoteCallError, RemotePlacer, RemoteRequestError, RemoteSimulator, ServiceCaller, catalog_instance
 
 BOX_FRAME = "box"
 

@@ -20,10 +20,10 @@ from tqdm import tqdm
 from packing_sim.object_model import ObjectInstance, ObjectModel
 from packing_sim.simulator import PackingSimulator
 
-from .cases import prepare_case
+from packing_planner.evaluation.cases import prepare_case
 from packing_sim.config import PackingConfig, config_to_dict
-from .episode import PolicyPlacer, case_heightmaps, run_episode
-from .methods import make_method, method_parts
+from packing_planner.evaluation.episode import PolicyPlacer, case_heightmaps, run_episode
+from packing_planner.policies.methods import make_method, method_parts
 from packing_msgs_py.plan import PackingPlan
 
 METRICS = ("compactness", "pyramidality", "stability", "packed", "latency_s")

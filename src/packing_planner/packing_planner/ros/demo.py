@@ -17,10 +17,10 @@ from packing_msgs_py.plan import PackingPlan
 from packing_sim.case_spec import CaseSpec, build_case
 from packing_sim.config import PackingConfig, load_config
 
-from .bringup import Bringup
-from .methods import BEST_HEURISTIC
-from .planning import write_plan_json
-from .ros_cli import ClientSession, RosCliError, spec_request
+from packing_planner.ros.bringup import Bringup
+from packing_planner.policies.methods import BEST_HEURISTIC
+from packing_planner.evaluation.planning import write_plan_json
+from packing_planner.ros.client_tools import ClientSession, RosCliError, spec_request
 
 PLAN_TIMEOUT = 1800.0  # s: a cold preprocessing cache makes the first scene slow
 
@@ -73,7 +73,7 @@ def replay_png(path: Path, plan: PackingPlan, spec: CaseSpec, config: PackingCon
     """Render the plan's settled poses, replayed in a local simulator (see the module docstring)."""
     from packing_sim.simulator import PackingSimulator
 
-    from .render import save_plan_png
+    from packing_planner.evaluation.render import save_plan_png
 
     frozen_in_place = dataclasses.replace(
         config.sim, release_clearance=0.0, min_settle_time=0.0, max_settle_time=config.sim.time_step,

@@ -8,15 +8,15 @@ from __future__ import annotations
 from typing import Callable
 
 from packing_sim.config import PackingConfig
-from .policies.base import PlacementPolicy, SequencePolicy
-from .policies.placement import (
+from packing_planner.policies.base import PlacementPolicy, SequencePolicy
+from packing_planner.policies.placement import (
     HeightmapMinimization,
     PackItPlacement,
     RandomLegalPlacement,
     RandomPlacement,
     StableHeightmapMinimization,
 )
-from .policies.sequence import BoundingBoxSequence, RandomSequence, VolumeSequence
+from packing_planner.policies.sequence import BoundingBoxSequence, RandomSequence, VolumeSequence
 
 
 class UnknownMethodError(ValueError):

@@ -39,8 +39,8 @@ class NodeSpec:
 
 NODES = (
     NodeSpec("sim_node", "packing_sim.sim_node", ("/packing/reset_scene", "/packing/apply_placement")),
-    NodeSpec("worker_node", "packing_planner.worker_node", ("/packing/plan_placement",)),
-    NodeSpec("manager_node", "packing_planner.manager_node", ("/plan_packing", "/packing/select_object")),
+    NodeSpec("worker_node", "packing_planner.ros.worker_node", ("/packing/plan_placement",)),
+    NodeSpec("manager_node", "packing_planner.ros.manager_node", ("/plan_packing", "/packing/select_object")),
 )
 SERVICE_TYPES = {
     "/packing/reset_scene": "ResetScene",

@@ -8,8 +8,8 @@ from __future__ import annotations
 
 import numpy as np
 
-from packing_planner.landing import footprint_corner
-from packing_planner.object_heightmaps import OrientedHeightmaps
+from packing_planner.geometry.landing import footprint_corner
+from packing_planner.geometry.object_heightmaps import OrientedHeightmaps
 
 _NEGATIVE_TOLERANCE = 1e-3  # m: sensor noise below the floor that is clipped to 0
 _LID_TOLERANCE = 1e-2  # m: heights this far above max_height are still accepted

@@ -15,8 +15,8 @@ from typing import Sequence
 import cv2
 import numpy as np
 
-from packing_planner.bottom_levels import BottomLevels, bottom_levels
-from packing_planner.object_heightmaps import OrientedHeightmaps
+from packing_planner.geometry.bottom_levels import BottomLevels, bottom_levels
+from packing_planner.geometry.object_heightmaps import OrientedHeightmaps
 
 _LEGAL_TOLERANCE = 1e-9  # m, slack on the lid test
 

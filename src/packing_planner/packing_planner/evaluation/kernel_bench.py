@@ -19,15 +19,15 @@ import numpy as np
 from packing_sim.object_model import ObjectInstance
 from packing_sim.simulator import PackingSimulator
 
-from .cases import physics_ready
+from packing_planner.evaluation.cases import physics_ready
 from packing_sim.config import PackingConfig
-from .episode import PolicyPlacer, case_heightmaps, run_episode
-from .bottom_levels import bottom_levels
-from .landing import landing_height_map, landing_height_maps
-from .methods import make_method
-from .object_heightmaps import instance_heightmaps
+from packing_planner.evaluation.episode import PolicyPlacer, case_heightmaps, run_episode
+from packing_planner.geometry.bottom_levels import bottom_levels
+from packing_planner.geometry.landing import landing_height_map, landing_height_maps
+from packing_planner.policies.methods import make_method
+from packing_planner.geometry.object_heightmaps import instance_heightmaps
 from packing_msgs_py.plan import PackingPlan
-from .policies.placement import HeightmapMinimization, PackItPlacement, StableHeightmapMinimization
+from packing_planner.policies.placement import HeightmapMinimization, PackItPlacement, StableHeightmapMinimization
 
 BENCH_OBJECTS = (
     "ycb/003_cracker_box",

@@ -19,8 +19,8 @@ import numpy as np
 import trimesh
 
 from packing_sim.config import PackingConfig
-from packing_planner.bottom_levels import BottomLevels, bottom_levels
-from packing_planner.orientations import Orientation, orientation_set
+from packing_planner.geometry.bottom_levels import BottomLevels, bottom_levels
+from packing_planner.geometry.orientations import Orientation, orientation_set
 from packing_sim.object_model import ObjectInstance
 from packing_sim.object_views import ObjectHeightmapError, check_mesh_inputs, surface_columns
 

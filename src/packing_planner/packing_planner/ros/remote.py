@@ -24,7 +24,7 @@ from packing_sim.object_model import ObjectInstance, ObjectModel
 from packing_sim.pose_math import rotation_angle_between
 from packing_sim.simulator import PlacementOutcome
 
-from .episode import PlacementDecision
+from packing_planner.evaluation.episode import PlacementDecision
 
 
 class RemoteCallError(RuntimeError):

@@ -23,11 +23,11 @@ from packing_sim.config import PackingConfig
 from packing_sim.object_model import ObjectInstance
 from packing_sim.simulator import PlacementOutcome
 
-from .box_heightmap import validate_heightmap
-from .landing import over_lid, placement_pose
-from .metrics import compactness, objective, pyramidality, stability_rate
-from .object_heightmaps import OrientedHeightmaps, instance_heightmaps
-from .policies.base import PackingState, PlacementPolicy, SequencePolicy
+from packing_planner.geometry.box_heightmap import validate_heightmap
+from packing_planner.geometry.landing import over_lid, placement_pose
+from packing_planner.evaluation.metrics import compactness, objective, pyramidality, stability_rate
+from packing_planner.geometry.object_heightmaps import OrientedHeightmaps, instance_heightmaps
+from packing_planner.policies.base import PackingState, PlacementPolicy, SequencePolicy
 
 
 @dataclass(frozen=True)

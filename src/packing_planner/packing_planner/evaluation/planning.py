@@ -12,10 +12,10 @@ from packing_sim.object_model import ObjectInstance
 from packing_sim.simulator import PackingSimulator
 
 from packing_sim.config import PackingConfig
-from .episode import PolicyPlacer, case_heightmaps, run_episode
-from .methods import make_method
+from packing_planner.evaluation.episode import PolicyPlacer, case_heightmaps, run_episode
+from packing_planner.policies.methods import make_method
 from packing_msgs_py.plan import PackingPlan, PlannedPlacement
-from .render import save_plan_png
+from packing_planner.evaluation.render import save_plan_png
 
 
 @dataclass

@@ -29,13 +29,13 @@ from packing_sim.object_model import ObjectInstance
 from packing_sim.object_views import ObjectHeightmapError
 from packing_sim.ros_config import declare_config_parameters, declare_node_parameter
 
-from .box_heightmap import HeightmapError, validate_heightmap
-from .episode import PlacementDecision, PolicyPlacer
-from .methods import PLACEMENTS
-from .object_heightmaps import OrientedHeightmaps, oriented_heightmaps
-from .orientations import orientation_set
-from .policies.base import PlacementPolicy
-from .remote import catalog_instance
+from packing_planner.geometry.box_heightmap import HeightmapError, validate_heightmap
+from packing_planner.evaluation.episode import PlacementDecision, PolicyPlacer
+from packing_planner.policies.methods import PLACEMENTS
+from packing_planner.geometry.object_heightmaps import OrientedHeightmaps, oriented_heightmaps
+from packing_planner.geometry.orientations import orientation_set
+from packing_planner.policies.base import PlacementPolicy
+from packing_planner.ros.remote import catalog_instance
 
 EPISODE_POLICIES = 16  # (episode, policy, seed) instances kept, so random draws continue per episode
 

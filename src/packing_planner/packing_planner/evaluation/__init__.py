@@ -1,0 +1,1 @@
+"""Episodes, metrics, cases, planning one case, the benchmark and kernel timings."""

@@ -1,0 +1,1 @@
+"""Pure heightmap geometry: orientations, object and box heightmaps, bottom levels, landing heights."""
