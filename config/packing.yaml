@@ -25,6 +25,7 @@ pool:
   easy_min_bbox_fill: 0.45
   easy_min_convexity: 0.85
   easy_min_thinness: 0.15
+  easy_min_volume: 0.0002  # m^3: the easy set leaves out easy shapes under 0.2 L
   max_faces: 4000          # canonical meshes decimated to about this many faces
   decomposition_max_hulls: 16
   decomposition_resolution: 50000

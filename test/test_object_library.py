@@ -272,6 +272,18 @@ def test_easy_and_hard_sets_follow_shape_regularity():
     assert strict.subset("easy") == []  # the label follows the thresholds without a new analysis
 
 
+
+def test_easy_set_leaves_out_easy_shapes_under_the_volume_floor():
+    names = ["ycb/003_cracker_box", "ycb/009_gelatin_box", "ycb/026_sponge", "ycb/025_mug"]
+    pool = load_pool(CONFIG, names=names)
+    volumes = {m.name: m.volume for m in pool.models}
+    assert volumes["ycb/026_sponge"] < CONFIG.pool.easy_min_volume < volumes["ycb/003_cracker_box"]
+    assert [m.name for m in pool.subset("easy")] == ["ycb/003_cracker_box"]  # gelatin box and sponge are too small
+    assert [m.name for m in pool.subset("hard")] == ["ycb/025_mug"]  # small easy shapes do not become hard
+    assert len(pool.subset("all")) == 4
+    unfiltered = load_pool(CONFIG.replace(pool=PoolConfig(easy_min_volume=0.0)), names=names)
+    assert [m.name for m in unfiltered.subset("easy")] == ["ycb/003_cracker_box", "ycb/009_gelatin_box", "ycb/026_sponge"]
+
 def test_pool_lookups_explain_unknown_names():
     pool = load_pool(CONFIG, names=["ycb/013_apple"])
     with pytest.raises(ValueError, match="easy, hard, all"):

@@ -53,8 +53,12 @@ def cmd_objects(args: argparse.Namespace) -> int:
 
     pool, models = _load(_config(args), args)
     print(pool_table(models))
-    easy = sum(m.difficulty == "easy" for m in pool.models)
-    print(f"\n{len(models)} objects in set {args.set!r} ({easy} easy, {len(pool.models) - easy} hard in the pool)")
+    shapes = sum(m.difficulty == "easy" for m in pool.models)
+    easy = len(pool.subset("easy"))
+    print(
+        f"\n{len(models)} objects in set {args.set!r} (pool: {easy} easy, {len(pool.models) - shapes} hard, "
+        f"{shapes - easy} easy shapes under pool.easy_min_volume in neither set)"
+    )
     return 0
 
 

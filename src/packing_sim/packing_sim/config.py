@@ -75,6 +75,9 @@ class PoolConfig:
     easy_min_bbox_fill: float = 0.45
     easy_min_convexity: float = 0.85
     easy_min_thinness: float = 0.15  # smallest / largest extent
+    # the easy set holds the easy shapes of at least this volume (m^3): without the
+    # smallest ones 50 easy objects overfill the box, so "objects packed" separates methods
+    easy_min_volume: float = 0.0002
     max_faces: int = 4000  # canonical meshes are decimated to about this many faces
     decomposition_max_hulls: int = 16
     decomposition_resolution: int = 50000

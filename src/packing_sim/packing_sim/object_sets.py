@@ -65,16 +65,25 @@ def cache_dir() -> Path:
 
 @dataclass
 class ObjectPool:
-    """The usable models (in source order) and one message per mesh that could not be used."""
+    """The usable models (in source order) and one message per mesh that could not be used.
+
+    The easy set is the easy shapes of at least `easy_min_volume` (m^3); the
+    smaller easy shapes are only in "all".
+    """
 
     models: list[ObjectModel]
     errors: list[str]
+    easy_min_volume: float = 0.0
 
     def subset(self, set_name: str) -> list[ObjectModel]:
         """The models of one set: "easy", "hard" or "all"."""
         if set_name not in SET_NAMES:
             raise ValueError(f"unknown object set {set_name!r}; choose one of {', '.join(SET_NAMES)}")
-        return [m for m in self.models if set_name == "all" or m.difficulty == set_name]
+        if set_name == "all":
+            return list(self.models)
+        if set_name == "easy":
+            return [m for m in self.models if m.difficulty == "easy" and m.volume >= self.easy_min_volume]
+        return [m for m in self.models if m.difficulty == "hard"]
 
     def by_name(self, name: str) -> ObjectModel:
         """The model called `name`; KeyError naming close matches otherwise."""
@@ -134,7 +143,7 @@ def load_pool(
             models.append(result)
         else:
             LOG.info("left out %s: largest side %.3f m < pool.min_largest_side", source.name, max(result.extents))
-    return ObjectPool(models, errors)
+    return ObjectPool(models, errors, pool.easy_min_volume)
 
 
 def _with_random_urdfs(
