@@ -17,6 +17,7 @@ sim:
   lateral_friction: 0.6
   object_density: 500.0
   freeze_settled: true
+  inside_tolerance: 0.003  # m: packed = settled mesh inside floor, walls and lid within this
 pool:
   sources: [ycb, pybullet]
   min_largest_side: 0.07   # leave out dice, marbles, nuts, small fruit and balls

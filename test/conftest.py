@@ -1,4 +1,4 @@
-"""Shared test settings: a private object cache, loopback-only ROS discovery."""
+"""Shared test settings: a private object cache, loopback-only ROS discovery, small test objects."""
 import os
 import sys
 from pathlib import Path
@@ -38,3 +38,37 @@ def tiny_instances():
     brick = model("brick", (0.10, 0.08, 0.06), 0.00048)
     cube = model("cube", (0.05, 0.05, 0.05), 0.000125)
     return [ObjectInstance(0, cube, 1.0), ObjectInstance(1, bowl, 1.0), ObjectInstance(2, brick, 1.0)]
+
+
+@pytest.fixture
+def make_model(tmp_path):
+    """Factory: an easy ObjectModel whose mesh and collision OBJ are `mesh` (or its convex `parts`)."""
+    import numpy as np
+    import trimesh
+
+    from packing_sim.object_model import ObjectModel
+
+    def make(name, mesh, parts=None):
+        path = tmp_path / f"{name}.obj"
+        if parts is None:
+            mesh.export(path)
+        else:  # one `o` group per convex part, as the preprocessing writes them
+            scene = trimesh.Scene({f"part{i}": part for i, part in enumerate(parts)})
+            path.write_text(trimesh.exchange.obj.export_obj(scene, include_normals=False))
+        extents = mesh.extents
+        return ObjectModel(
+            name=name,
+            source_path=str(path),
+            mesh_path=str(path),
+            collision_path=str(path),
+            volume=float(mesh.volume),
+            extents=tuple(float(v) for v in extents),
+            center_of_mass=tuple(float(v) for v in mesh.center_mass),
+            bbox_fill=float(mesh.volume / np.prod(extents)),
+            convexity=float(mesh.volume / mesh.convex_hull.volume),
+            thinness=float(extents.min() / extents.max()),
+            watertight=bool(mesh.is_watertight),
+            difficulty="easy",
+        )
+
+    return make

@@ -1,4 +1,4 @@
-"""Whole episodes: heuristics x simulator on small cases, the plan CLI and bad input."""
+"""Whole episodes: heuristics x simulator on small cases, what counts as packed, the box scan, the plan CLI."""
 import dataclasses
 import json
 from pathlib import Path
@@ -7,14 +7,18 @@ import cv2
 import numpy as np
 import pytest
 import trimesh
+from scipy.spatial.transform import Rotation
+from trimesh.ray.ray_triangle import RayMeshIntersector
 
 from packing_planner.geometry.box_heightmap import place_on_heightmap
 from packing_planner.evaluation.cases import load_set, physics_ready
 from packing_planner.cli import main
-from packing_planner.evaluation.episode import PolicyPlacer, case_heightmaps, run_episode
+from packing_planner.evaluation.episode import PlacementDecision, PolicyPlacer, case_heightmaps, run_episode
+from packing_planner.evaluation.metrics import pyramidality
 from packing_planner.policies.methods import make_method
 from packing_planner.evaluation.planning import plan_case
 from packing_msgs_py.plan import PackingPlan
+from packing_sim.case_spec import CaseSpec, build_case
 from packing_sim.config import BoxSpec, PackingConfig
 from packing_sim.object_model import ObjectInstance
 from packing_sim.object_sets import draw_case
@@ -22,6 +26,11 @@ from packing_sim.simulator import PackingSimulator
 
 CONFIG = PackingConfig()
 BOX = CONFIG.box
+# Real pool meshes, concave and irregular ones included (cheap to prepare: a few seconds each).
+REAL_OBJECTS = (
+    "ycb/003_cracker_box", "ycb/024_bowl", "ycb/025_mug", "ycb/011_banana", "ycb/006_mustard_bottle",
+    "pybullet/random_urdfs/008",
+)
 
 
 def write_objects(folder: Path) -> Path:
@@ -104,6 +113,108 @@ def test_scanned_and_analytic_heightmaps_agree_after_a_placement(small_case):
             union = (analytic > 0) | (scanned > 0)
             assert close[interior].mean() >= 0.99, f"{instance.model.name}: {close[interior].mean():.3f} inside"
             assert close[union].mean() >= 0.90, f"{instance.model.name}: {close[union].mean():.3f} with edges"
+
+
+class _CaseOrder:
+    """Sequence policy: the case's own order."""
+
+    name = "case-order"
+
+    def rank(self, state):
+        return list(state.remaining)
+
+
+class _ScriptedPlacer:
+    """Puts each object at a fixed upright pose and claims its top 1 cm under the lid."""
+
+    def __init__(self, positions):
+        self.positions = positions
+
+    def decide(self, box_heightmap, instance):
+        position = np.array(self.positions[instance.instance_id], dtype=float)
+        return PlacementDecision(position, (0.0, 0.0, 0.0, 1.0), 0, 0.0, BOX.height - 0.01)
+
+
+def _standing_cuboid(extents) -> trimesh.Trimesh:
+    """Cuboid in a canonical frame: bottom face on z = 0, centred at x = y = 0."""
+    half_x, half_y, height = extents[0] / 2, extents[1] / 2, extents[2]
+    return trimesh.creation.box(bounds=[(-half_x, -half_y, 0.0), (half_x, half_y, height)])
+
+
+def test_an_object_sticking_out_of_the_box_is_neither_packed_nor_in_c(make_model):
+    cube = make_model("cube", _standing_cuboid((0.08, 0.08, 0.08)))
+    tall = make_model("tall", _standing_cuboid((0.06, 0.06, BOX.height + 0.04)))  # 4 cm over the lid
+    case = [ObjectInstance(0, cube, 1.0), ObjectInstance(1, tall, 1.0), ObjectInstance(2, cube, 1.2)]
+    placer = _ScriptedPlacer({0: (0.10, 0.10, 0.0), 1: (0.30, 0.10, 0.0), 2: (0.10, 0.30, 0.0)})
+    plan = PackingPlan("scripted", "test", 0, len(case))
+    with PackingSimulator(BOX, CONFIG.sim) as simulator:
+        plan, box_heightmap = run_episode(case, _CaseOrder(), placer, simulator, CONFIG, plan)
+
+    assert [p.inside_box for p in plan.placements] == [True, False, True]
+    assert [p.stable for p in plan.placements] == [True, False, True]
+    assert plan.metrics.packed == 2 and plan.unpacked == [1]
+    assert plan.metrics.stability == pytest.approx(2 / 3)
+    assert box_heightmap.max() == pytest.approx(BOX.height)  # the tall object stays in the box, seen
+    packed_volume = case[0].volume + case[2].volume
+    assert plan.metrics.compactness == pytest.approx(packed_volume / (BOX.length * BOX.width * BOX.height))
+    assert plan.metrics.pyramidality == pytest.approx(pyramidality(packed_volume, box_heightmap, BOX))
+
+
+@pytest.fixture(scope="module")
+def real_case():
+    instances, errors = build_case(CONFIG, CaseSpec(object_names=REAL_OBJECTS, items=10, seed=1))
+    assert errors == []
+    return instances
+
+
+def _settled_mesh(placement) -> trimesh.Trimesh:
+    """The placement's visual mesh at its scale and settled pose, box frame."""
+    mesh = trimesh.load(placement.mesh_path, force="mesh", process=False)
+    rotation = Rotation.from_quat(placement.settled_quaternion).as_matrix()  # x, y, z, w
+    vertices = placement.scale * np.asarray(mesh.vertices) @ rotation.T + np.asarray(placement.settled_position)
+    return trimesh.Trimesh(vertices, mesh.faces, process=False)
+
+
+def _ray_triangle_heightmap(meshes) -> np.ndarray:
+    """Highest hit of a vertical ray through each pixel centre, by trimesh's pure-numpy intersector (no embree)."""
+    rows, cols = BOX.shape
+    x, y = np.meshgrid((np.arange(rows) + 0.5) * BOX.pixel_size, (np.arange(cols) + 0.5) * BOX.pixel_size,
+                       indexing="ij")
+    origins = np.column_stack([x.ravel(), y.ravel(), np.full(x.size, BOX.height + 1.0)])
+    directions = np.tile([0.0, 0.0, -1.0], (x.size, 1))
+    locations, ray_index, _ = RayMeshIntersector(trimesh.util.concatenate(meshes)).intersects_location(
+        origins, directions, multiple_hits=True
+    )
+    heights = np.zeros(x.size)
+    np.maximum.at(heights, ray_index, locations[:, 2])
+    return np.clip(heights.reshape(rows, cols), 0.0, BOX.height)
+
+
+def test_box_scan_agrees_with_a_pixel_centre_ray_cast_of_the_settled_meshes(real_case):
+    """Within 1 mm on 99.5 % of all pixels and 99 % of the outline pixels, sum within 0.2 %.
+
+    The reference is independent of the scan: trimesh's ray-triangle intersector on the meshes
+    rebuilt from the plan's mesh_path, scale and settled pose. On this scene the TinyRenderer
+    scan it replaced had 98.8 % and 96.8 % of the pixels within 1 mm and a sum 1.4 % low.
+    """
+    result = plan_case(CONFIG, real_case, "bbox-hm", seed=1, set_name="real")
+    result.simulator.close()
+    placements = result.plan.placements
+    assert len(placements) == len(real_case) and all(p.inside_box for p in placements)
+    meshes = [_settled_mesh(p) for p in placements]
+    assert sum(mesh.bounds[0][2] > 0.01 for mesh in meshes) >= 2  # some rest on others
+    reference = _ray_triangle_heightmap(meshes)
+    scanned = result.box_heightmap
+
+    close = np.abs(scanned - reference) <= 0.001
+    kernel = np.ones((3, 3), np.uint8)
+    reference32 = reference.astype(np.float32)
+    # outlines: pixels next to a step of more than 5 mm (object borders, steep sides)
+    outline = cv2.dilate(reference32, kernel) - cv2.erode(reference32, kernel) > 0.005
+    assert outline.sum() > 1000
+    assert close.mean() >= 0.995, f"{close.mean():.4f} of the pixels within 1 mm"
+    assert close[outline].mean() >= 0.99, f"{close[outline].mean():.4f} of the outline pixels within 1 mm"
+    assert scanned.sum() == pytest.approx(reference.sum(), rel=0.002)
 
 
 def test_a_failing_placement_does_not_lose_the_rest_of_the_plan(small_case):

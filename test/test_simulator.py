@@ -1,6 +1,5 @@
-"""PackingSimulator: settling, stability verdicts, leaving the box, and the depth scan."""
+"""PackingSimulator: settling, stability verdicts, inside the box or sticking out, leaving it, the scan."""
 import math
-from pathlib import Path
 
 import numpy as np
 import pytest
@@ -8,12 +7,13 @@ import trimesh
 
 from packing_sim.config import BoxSpec, SimConfig
 from packing_sim.object_model import MeshError, ObjectInstance, ObjectModel
-from packing_sim.simulator import PackingSimulator, SimulationError
+from packing_sim.simulator import PackingSimulator, SimulationError, points_inside_box
 
 BOX = BoxSpec()
 UPRIGHT = (0.0, 0.0, 0.0, 1.0)
 # Resting contacts sit about 0.5 mm above the plan per collision margin (COLLISION_MARGIN).
 REST_TOLERANCE = 0.002
+INSIDE_TOLERANCE = SimConfig().inside_tolerance
 
 
 def _cuboid(extents, offset=(0.0, 0.0, 0.0)) -> trimesh.Trimesh:
@@ -21,31 +21,6 @@ def _cuboid(extents, offset=(0.0, 0.0, 0.0)) -> trimesh.Trimesh:
     mesh = trimesh.creation.box(extents)
     mesh.apply_translation([offset[0], offset[1], offset[2] + extents[2] / 2])
     return mesh
-
-
-def _model(tmp_path: Path, name: str, mesh: trimesh.Trimesh, parts=None) -> ObjectModel:
-    """An easy ObjectModel whose mesh and collision OBJ are `mesh` (or its convex `parts`)."""
-    path = tmp_path / f"{name}.obj"
-    if parts is None:
-        mesh.export(path)
-    else:  # one `o` group per convex part, as the preprocessing writes them
-        scene = trimesh.Scene({f"part{i}": part for i, part in enumerate(parts)})
-        path.write_text(trimesh.exchange.obj.export_obj(scene, include_normals=False))
-    extents = mesh.extents
-    return ObjectModel(
-        name=name,
-        source_path=str(path),
-        mesh_path=str(path),
-        collision_path=str(path),
-        volume=float(mesh.volume),
-        extents=tuple(float(v) for v in extents),
-        center_of_mass=tuple(float(v) for v in mesh.center_mass),
-        bbox_fill=float(mesh.volume / np.prod(extents)),
-        convexity=float(mesh.volume / mesh.convex_hull.volume),
-        thinness=float(extents.min() / extents.max()),
-        watertight=bool(mesh.is_watertight),
-        difficulty="easy",
-    )
 
 
 def _footprint(x_range, y_range) -> tuple[slice, slice]:
@@ -63,9 +38,9 @@ def simulator():
 
 
 @pytest.fixture
-def cuboid_model(tmp_path):
+def cuboid_model(make_model):
     # 6 cm along x, 10 cm along y, 5 cm tall: the scan tells the axes apart.
-    return _model(tmp_path, "cuboid", _cuboid((0.06, 0.10, 0.05)))
+    return make_model("cuboid", _cuboid((0.06, 0.10, 0.05)))
 
 
 def test_cuboid_on_floor_rests_at_its_plan(simulator, cuboid_model):
@@ -113,11 +88,11 @@ def test_cuboid_stacks_on_another(simulator, cuboid_model):
     assert simulator.placed_count == 2
 
 
-def test_tall_cylinder_half_over_a_ledge_falls(simulator, tmp_path):
-    ledge = _model(tmp_path, "ledge", _cuboid((0.10, 0.10, 0.04)))
+def test_tall_cylinder_half_over_a_ledge_falls(simulator, make_model):
+    ledge = make_model("ledge", _cuboid((0.10, 0.10, 0.04)))
     cylinder = trimesh.creation.cylinder(radius=0.015, height=0.15, sections=32)
     cylinder.apply_translation([0.0, 0.0, 0.075])
-    tall = _model(tmp_path, "tall_cylinder", cylinder)
+    tall = make_model("tall_cylinder", cylinder)
     simulator.place(ObjectInstance(0, ledge, 1.0), np.array([0.20, 0.20, 0.0]), UPRIGHT)
     # The ledge ends at x = 0.25; the cylinder's axis stands 5 mm beyond it.
     outcome = simulator.place(ObjectInstance(1, tall, 1.0), np.array([0.255, 0.20, 0.04]), UPRIGHT)
@@ -127,10 +102,10 @@ def test_tall_cylinder_half_over_a_ledge_falls(simulator, tmp_path):
     assert outcome.angle_error > math.pi / 4
 
 
-def test_upright_tall_cylinder_on_floor_is_stable(simulator, tmp_path):
+def test_upright_tall_cylinder_on_floor_is_stable(simulator, make_model):
     cylinder = trimesh.creation.cylinder(radius=0.015, height=0.15, sections=32)
     cylinder.apply_translation([0.0, 0.0, 0.075])
-    tall = _model(tmp_path, "tall_cylinder", cylinder)
+    tall = make_model("tall_cylinder", cylinder)
     outcome = simulator.place(ObjectInstance(0, tall, 1.0), np.array([0.30, 0.10, 0.0]), UPRIGHT)
     assert outcome.stable and outcome.angle_error < 0.05
 
@@ -145,8 +120,8 @@ def test_object_planned_outside_the_walls_falls_away_and_is_removed(simulator, c
     assert np.all(simulator.scan_heightmap() == 0.0)
 
 
-def test_object_left_on_the_rim_is_outside_and_removed(simulator, tmp_path):
-    cube = _model(tmp_path, "cube", _cuboid((0.06, 0.06, 0.05)))
+def test_object_left_on_the_rim_is_outside_and_removed(simulator, make_model):
+    cube = make_model("cube", _cuboid((0.06, 0.06, 0.05)))
     # Centred on the 1 cm thick wall at x in [0.40, 0.41]: it balances on the rim,
     # with its bounding-box centre above the box.
     outcome = simulator.place(ObjectInstance(0, cube, 1.0), np.array([0.405, 0.20, BOX.height]), UPRIGHT)
@@ -156,8 +131,96 @@ def test_object_left_on_the_rim_is_outside_and_removed(simulator, tmp_path):
     assert simulator.placed_count == 0
 
 
-def test_object_overhanging_the_rim_inwards_tips_into_the_box(simulator, tmp_path):
-    cube = _model(tmp_path, "cube", _cuboid((0.06, 0.06, 0.05)))
+def _cuboid_corners(low, high) -> np.ndarray:
+    """The 8 corners of the axis-aligned cuboid [low, high] (box frame, metres)."""
+    return trimesh.creation.box(bounds=[low, high]).vertices
+
+
+def _settled_vertices(model: ObjectModel, scale: float, outcome) -> np.ndarray:
+    """Box-frame vertices of the model's mesh at the outcome's settled pose."""
+    x, y, z, w = outcome.settled_quaternion
+    rotation = trimesh.transformations.quaternion_matrix([w, x, y, z])[:3, :3]
+    return scale * model.mesh.vertices @ rotation.T + outcome.settled_position
+
+
+L, W, H = BOX.length, BOX.width, BOX.height
+OVER = INSIDE_TOLERANCE + 0.0005  # just beyond the tolerance
+UNDER = INSIDE_TOLERANCE - 0.0005  # just within it
+
+
+@pytest.mark.parametrize(
+    ("low", "high", "inside"),
+    [
+        ((0.10, 0.10, 0.0), (0.20, 0.20, 0.10), True),
+        ((0.0, 0.0, 0.0), (L, W, H), True),  # fills the box exactly
+        ((0.10, 0.10, 0.25), (0.20, 0.20, H + UNDER), True),  # pokes above the lid within the tolerance
+        ((0.10, 0.10, 0.25), (0.20, 0.20, H + OVER), False),  # above the lid
+        ((0.10, 0.10, 0.25), (0.20, 0.20, H + 0.048), False),
+        ((0.10, 0.10, -OVER), (0.20, 0.20, 0.05), False),  # through the floor
+        ((0.10, 0.10, -UNDER), (0.20, 0.20, 0.05), True),
+        # Plates lying level with the lid and reaching over one wall top.
+        ((0.35, 0.10, H - 0.002), (L + OVER, 0.20, H), False),
+        ((0.35, 0.10, H - 0.002), (L + UNDER, 0.20, H), True),
+        ((-OVER, 0.10, H - 0.002), (0.05, 0.20, H), False),
+        ((0.10, 0.35, H - 0.002), (0.20, W + OVER, H), False),
+        ((0.10, -OVER, H - 0.002), (0.20, 0.05, H), False),
+        ((0.10, -0.04, H - 0.002), (0.20, 0.05, H), False),
+    ],
+)
+def test_points_inside_box_checks_floor_walls_and_lid_within_the_tolerance(low, high, inside):
+    assert points_inside_box(_cuboid_corners(low, high), BOX, INSIDE_TOLERANCE) is inside
+
+
+def test_points_inside_box_sees_a_tilted_corner_above_the_lid():
+    # A 10 cm cube turned 45 degrees about x: its top edge rises 5 (sqrt 2 - 1) cm = 20.7 mm
+    # above where its top face would be unturned, 12 mm under the lid: 8.7 mm above the lid.
+    cube = trimesh.creation.box((0.10, 0.10, 0.10))
+    cube.apply_transform(trimesh.transformations.rotation_matrix(math.pi / 4, [1, 0, 0]))
+    cube.apply_translation([0.20, 0.20, H - 0.012 - 0.05])
+    assert cube.vertices[:, 2].max() == pytest.approx(H - 0.012 + 0.05 * (math.sqrt(2) - 1))
+    assert not points_inside_box(cube.vertices, BOX, INSIDE_TOLERANCE)
+
+
+def test_tall_object_sticking_out_over_the_lid_stays_in_the_scene_but_is_not_packed(simulator, make_model):
+    tall = make_model("tall", _cuboid((0.06, 0.06, H + 0.05)))
+    outcome = simulator.place(ObjectInstance(0, tall, 1.0), np.array([0.10, 0.10, 0.0]), UPRIGHT)
+
+    assert outcome.angle_error < 0.01 and outcome.position_error <= REST_TOLERANCE  # it stands as planned
+    assert not outcome.inside_box and not outcome.stable
+    assert simulator.placed_count == 1  # still there, and the scan sees it up to the lid
+    rows, cols = _footprint((0.07, 0.13), (0.07, 0.13))
+    assert np.all(simulator.scan_heightmap()[rows, cols] == pytest.approx(H))
+    # It is frozen where it stands: a cube dropped beside it lands on the floor, packed.
+    beside = simulator.place(ObjectInstance(1, make_model("cube", _cuboid((0.05, 0.05, 0.05))), 1.0),
+                             np.array([0.20, 0.10, 0.0]), UPRIGHT)
+    assert beside.inside_box and beside.stable
+
+
+def test_object_poking_above_the_lid_within_the_tolerance_is_packed(simulator, make_model):
+    model = make_model("lid_high", _cuboid((0.06, 0.06, H + 0.001)))
+    outcome = simulator.place(ObjectInstance(0, model, 1.0), np.array([0.10, 0.10, 0.0]), UPRIGHT)
+
+    assert H < _settled_vertices(model, 1.0, outcome)[:, 2].max() <= H + INSIDE_TOLERANCE
+    assert outcome.inside_box and outcome.stable
+
+
+def test_plate_overhanging_a_wall_top_stays_in_the_scene_but_is_not_packed(simulator, make_model):
+    # A 1 mm plate lies on a block standing against the +x wall and on that wall's rim,
+    # reaching 4 cm beyond it; level with the lid within the tolerance, so only the wall fails it.
+    block = make_model("block", _cuboid((0.10, 0.10, H - 0.002)))
+    plate = make_model("plate", _cuboid((0.12, 0.06, 0.001)))
+    assert simulator.place(ObjectInstance(0, block, 1.0), np.array([L - 0.05, 0.20, 0.0]), UPRIGHT).inside_box
+    outcome = simulator.place(ObjectInstance(1, plate, 1.0), np.array([L + 0.04 - 0.06, 0.20, H]), UPRIGHT)
+
+    vertices = _settled_vertices(plate, 1.0, outcome)
+    assert vertices[:, 2].max() <= H + INSIDE_TOLERANCE
+    assert vertices[:, 0].max() > L + 0.03
+    assert not outcome.inside_box and not outcome.stable
+    assert simulator.placed_count == 2
+
+
+def test_object_overhanging_the_rim_inwards_tips_into_the_box(simulator, make_model):
+    cube = make_model("cube", _cuboid((0.06, 0.06, 0.05)))
     # Resting on the rim with its centre of mass 2 cm inside: it tips in and the walls keep it.
     outcome = simulator.place(ObjectInstance(0, cube, 1.0), np.array([0.38, 0.20, BOX.height]), UPRIGHT)
 
@@ -167,15 +230,15 @@ def test_object_overhanging_the_rim_inwards_tips_into_the_box(simulator, tmp_pat
     assert 0.0 < simulator.scan_heightmap().max() < 0.1
 
 
-def test_multi_part_collision_keeps_a_concave_gap(simulator, tmp_path):
+def test_multi_part_collision_keeps_a_concave_gap(simulator, make_model):
     # A U: 1 cm base plate with two 5 cm posts; its convex hull would be a solid block.
     parts = [
         _cuboid((0.10, 0.04, 0.01)),
         _cuboid((0.01, 0.04, 0.05), (-0.045, 0.0, 0.01)),
         _cuboid((0.01, 0.04, 0.05), (0.045, 0.0, 0.01)),
     ]
-    u_shape = _model(tmp_path, "u_shape", trimesh.util.concatenate(parts), parts)
-    small = _model(tmp_path, "small_cube", _cuboid((0.03, 0.03, 0.03)))
+    u_shape = make_model("u_shape", trimesh.util.concatenate(parts), parts)
+    small = make_model("small_cube", _cuboid((0.03, 0.03, 0.03)))
     simulator.place(ObjectInstance(0, u_shape, 1.0), np.array([0.20, 0.20, 0.0]), UPRIGHT)
     inner = simulator.place(ObjectInstance(1, small, 1.0), np.array([0.20, 0.20, 0.01]), UPRIGHT)
 
@@ -183,11 +246,11 @@ def test_multi_part_collision_keeps_a_concave_gap(simulator, tmp_path):
     assert inner.settled_position[2] == pytest.approx(0.01, abs=REST_TOLERANCE)  # on the plate, not on a lid
 
 
-def test_centre_of_mass_off_the_canonical_origin_is_converted(simulator, tmp_path):
+def test_centre_of_mass_off_the_canonical_origin_is_converted(simulator, make_model):
     # An L-shaped body: its centre of mass is far from the canonical origin, so a
     # confusion of PyBullet's inertial frame with the canonical frame would show as error.
     parts = [_cuboid((0.12, 0.04, 0.02), (0.0, 0.0, 0.0)), _cuboid((0.02, 0.04, 0.06), (0.05, 0.0, 0.02))]
-    l_shape = _model(tmp_path, "l_shape", trimesh.util.concatenate(parts), parts)
+    l_shape = make_model("l_shape", trimesh.util.concatenate(parts), parts)
     quarter_turn_z = (0.0, 0.0, math.sin(math.pi / 4), math.cos(math.pi / 4))
     outcome = simulator.place(ObjectInstance(0, l_shape, 1.1), np.array([0.15, 0.25, 0.0]), quarter_turn_z)
 
@@ -200,11 +263,11 @@ def test_centre_of_mass_off_the_canonical_origin_is_converted(simulator, tmp_pat
     assert np.all(np.abs(heightmap[rows, cols] - 0.088) <= 0.003)
 
 
-def test_real_centre_of_mass_holds_an_overhanging_l_on_a_ledge(simulator, tmp_path):
+def test_real_centre_of_mass_holds_an_overhanging_l_on_a_ledge(simulator, make_model):
     # The L's centre of mass lies 1.7 cm from its bounding-box centre, towards the post.
     parts = [_cuboid((0.12, 0.04, 0.02)), _cuboid((0.02, 0.04, 0.06), (0.05, 0.0, 0.02))]
-    l_shape = _model(tmp_path, "l_shape", trimesh.util.concatenate(parts), parts)
-    ledge = _model(tmp_path, "ledge", _cuboid((0.10, 0.10, 0.04)))
+    l_shape = make_model("l_shape", trimesh.util.concatenate(parts), parts)
+    ledge = make_model("ledge", _cuboid((0.10, 0.10, 0.04)))
     half_turn_z = (0.0, 0.0, 1.0, 0.0)  # post towards -x, i.e. over the ledge
     simulator.place(ObjectInstance(0, ledge, 1.0), np.array([0.20, 0.20, 0.0]), UPRIGHT)
     # Ledge ends at x = 0.25: the bounding-box centre (x = 0.26) hangs over the drop,

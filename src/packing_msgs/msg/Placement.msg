@@ -11,6 +11,6 @@ geometry_msgs/Pose pose         # planned pose, box frame, canonical origin
 uint32 orientation_index        # index into the planner's candidate orientations
 float64 score                   # the placement policy's score of this choice
 bool stable                     # settled within the position and angle tolerances
-bool inside_box                 # false if the object left the box while settling
+bool inside_box                 # settled mesh inside the box (walls, floor, lid) within sim.inside_tolerance
 geometry_msgs/Pose settled_pose # pose after settling, box frame, canonical origin
 float64 planning_time           # s, sequence + placement decision time (no physics)

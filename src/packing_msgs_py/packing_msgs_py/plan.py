@@ -24,7 +24,7 @@ class PlannedPlacement:
     orientation_index: int
     score: float  # the placement policy's score of this choice
     stable: bool  # settled within the position and angle tolerances
-    inside_box: bool  # False if the object left the box while settling
+    inside_box: bool  # settled mesh inside the box (walls, floor, lid) within sim.inside_tolerance
     settled_position: tuple[float, float, float]
     settled_quaternion: tuple[float, float, float, float]
     planning_time_s: float  # sequence + placement decision time (no physics)

@@ -61,6 +61,14 @@ class SimConfig:
     lateral_friction: float = 0.6
     object_density: float = 500.0  # kg/m^3, mass = density x volume
     freeze_settled: bool = True  # settled objects become static (cheap later steps)
+    # An object is packed when its settled visual mesh lies inside the box (floor, walls, lid)
+    # within this margin: resting contacts lift stacks by 0.5-2 mm, and visual meshes poke up
+    # to ~2.5 mm past their convex collision parts into walls and floor (measured).
+    inside_tolerance: float = 0.003
+
+    def __post_init__(self) -> None:
+        if not self.inside_tolerance >= 0:
+            raise ValueError(f"sim.inside_tolerance must be 0 or more metres, got {self.inside_tolerance}")
 
 
 @dataclass(frozen=True)

@@ -39,7 +39,7 @@ def grid_cells(extent: float, pixel_size: float) -> int:
     return max(1, math.ceil(extent / pixel_size - _CEIL_TOLERANCE))
 
 
-def _vertical_hit_depth(
+def vertical_hit_depth(
     corners: np.ndarray, points_u: np.ndarray, points_v: np.ndarray
 ) -> np.ndarray:
     """Depth where the vertical lines through (u, v) cross the planes of the hit triangles.
@@ -90,7 +90,7 @@ def surface_columns(
         hit = np.flatnonzero(hit_triangle >= 0)
         ray_indices.append(hit)
         corners = coords[:, faces[hit_triangle[hit]]]
-        hit_depths.append(_vertical_hit_depth(corners, grid_u[hit], grid_v[hit]))
+        hit_depths.append(vertical_hit_depth(corners, grid_u[hit], grid_v[hit]))
 
     vertex_rows = np.clip(((coords[0] - bounds_min[0]) // pixel_size).astype(np.int64), 0, rows - 1)
     vertex_cols = np.clip(((coords[1] - bounds_min[1]) // pixel_size).astype(np.int64), 0, cols - 1)

@@ -207,7 +207,7 @@ class SimNode(Node):
         response.box_heightmap = heightmap_to_image(heightmap, BOX_FRAME, self.get_clock().now())
         response.settle_time = float(outcome.settle_time)
         response.success = True
-        response.message = "stable" if outcome.stable else ("unstable" if outcome.inside_box else "left the box")
+        response.message = "stable" if outcome.stable else ("unstable" if outcome.inside_box else "not inside the box")
         self.heightmap_publisher.publish(response.box_heightmap)
         return response
 

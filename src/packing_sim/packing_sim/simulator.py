@@ -3,6 +3,15 @@
 Poses given to and returned by PackingSimulator are box-frame poses of an
 instance's canonical origin (see packing_sim.object_model); PyBullet's own base
 pose is the centre-of-mass frame, and the conversion happens only here.
+
+After settling, an object counts as inside the box when its visual mesh
+(mesh_path at the instance's scale, in the settled pose) lies in the inner box
+volume [0, length] x [0, width] x [0, height] within SimConfig.inside_tolerance.
+An object whose bounding-box centre ended beside the box or below its floor
+fell out and is removed; one that rests in or on the box but sticks out (over
+the lid or a wall) stays in the scene, frozen like the others and seen by the
+scan, but is not inside (so not stable either).
+The box heightmap is ray cast from the visual meshes (packing_sim.box_scan).
 """
 from __future__ import annotations
 
@@ -14,7 +23,8 @@ from dataclasses import dataclass
 import numpy as np
 import pybullet as pb
 
-from packing_sim.box_scene import TopDownScanner, build_box, render_oblique
+from packing_sim.box_scan import BodyPose, BoxScanner
+from packing_sim.box_scene import build_box, render_oblique
 from packing_sim.config import BoxSpec, SimConfig
 from packing_sim.object_model import MeshError, ObjectInstance
 from packing_sim.pose_math import normalized_quaternion, quaternion_to_matrix, rotation_angle_between
@@ -45,8 +55,24 @@ class PlacementOutcome:
     position_error: float  # |settled - planned|, metres
     angle_error: float  # rotation angle between planned and settled orientation, radians
     stable: bool  # inside_box and both errors within the SimConfig tolerances
-    inside_box: bool  # False if the bounding-box centre left the inner box (object then removed)
+    inside_box: bool  # settled mesh inside the box volume within SimConfig.inside_tolerance
     settle_time: float  # simulated seconds stepped
+
+
+@dataclass(frozen=True, eq=False)
+class _SceneBody:
+    """An object left in the scene, with its scaled visual mesh in the canonical frame."""
+
+    instance: ObjectInstance
+    vertices: np.ndarray  # (n, 3) metres
+    faces: np.ndarray  # (m, 3)
+
+
+def points_inside_box(points: np.ndarray, box: BoxSpec, tolerance: float) -> bool:
+    """Whether all (n, 3) points (box frame, metres) lie in the inner box volume, up to the lid, within tolerance."""
+    points = np.asarray(points, dtype=float)
+    upper = np.array([box.length, box.width, box.height]) + tolerance
+    return bool(np.all(points >= -tolerance) and np.all(points <= upper))
 
 
 class PackingSimulator:
@@ -55,8 +81,8 @@ class PackingSimulator:
     def __init__(self, box: BoxSpec, sim: SimConfig) -> None:
         self._box = box
         self._sim = sim
-        self._scanner = TopDownScanner(box)
-        self._placed_body_ids: list[int] = []  # objects in the box, in placement order
+        self._scanner = BoxScanner(box)
+        self._bodies: dict[int, _SceneBody] = {}  # objects left in the scene, by body id
         client = pb.connect(pb.DIRECT)
         if client < 0:
             raise SimulationError("could not start a PyBullet DIRECT physics client")
@@ -65,8 +91,8 @@ class PackingSimulator:
 
     @property
     def placed_count(self) -> int:
-        """Objects currently in the box."""
-        return len(self._placed_body_ids)
+        """Objects left in the scene: those inside the box and those sticking out of it."""
+        return len(self._bodies)
 
     def reset(self) -> None:
         """Empty the box (all bodies and shapes are discarded)."""
@@ -75,12 +101,17 @@ class PackingSimulator:
         pb.setGravity(0.0, 0.0, -GRAVITY, physicsClientId=client)
         pb.setTimeStep(self._sim.time_step, physicsClientId=client)
         build_box(client, self._box, self._sim.lateral_friction)
-        self._placed_body_ids = []
+        self._bodies = {}
+        self._scanner.clear()
 
     def place(
         self, instance: ObjectInstance, position: np.ndarray, quaternion: Sequence[float]
     ) -> PlacementOutcome:
-        """Release the instance just above its planned pose, let it settle, and report how it ended."""
+        """Release the instance just above its planned pose, let it settle, and report how it ended.
+
+        The object stays in the scene unless it fell out of the box (see the
+        module docstring for that and for when it counts as inside).
+        """
         client = self._require_client()
         planned_position = np.asarray(position, dtype=float)
         if planned_position.shape != (3,):
@@ -89,17 +120,19 @@ class PackingSimulator:
         body_id = self._create_body(instance, planned_position, planned_quaternion)
         settle_time = self._settle(body_id)
 
-        com_position, com_quaternion = pb.getBasePositionAndOrientation(body_id, physicsClientId=client)
-        settled_quaternion = normalized_quaternion(com_quaternion)
-        rotation = quaternion_to_matrix(settled_quaternion)
-        settled_position = np.asarray(com_position) - rotation @ instance.center_of_mass
+        settled_position, settled_quaternion, rotation = self._canonical_pose(body_id, instance)
         bbox_centre = settled_position + rotation @ np.array([0.0, 0.0, instance.extents[2] / 2])
-        inside_box = self._contains(bbox_centre)
+        mesh = instance.scaled_mesh()
+        body = _SceneBody(instance, np.asarray(mesh.vertices, dtype=float), np.asarray(mesh.faces))
+        in_scene = not self._fell_out(bbox_centre)
+        inside_box = in_scene and points_inside_box(
+            body.vertices @ rotation.T + settled_position, self._box, self._sim.inside_tolerance
+        )
         position_error = float(np.linalg.norm(settled_position - planned_position))
         angle_error = rotation_angle_between(planned_quaternion, settled_quaternion)
 
-        if inside_box:
-            self._placed_body_ids.append(body_id)
+        if in_scene:
+            self._bodies[body_id] = body
             if self._sim.freeze_settled:
                 self._freeze(body_id)
         else:
@@ -117,8 +150,17 @@ class PackingSimulator:
         )
 
     def scan_heightmap(self) -> np.ndarray:
-        """Top-down depth scan of the box: float32 box.shape, rows along x, height above the floor."""
-        return self._scanner.scan(self._require_client())
+        """Top-down scan of the box: float32 box.shape, rows along x, height above the floor.
+
+        Heights at the pixel centres, ray cast from every object's visual mesh in
+        its current pose, clipped to [0, box.height].
+        """
+        self._require_client()
+        poses = {}
+        for body_id, body in self._bodies.items():
+            position, _quaternion, rotation = self._canonical_pose(body_id, body.instance)
+            poses[body_id] = BodyPose(body.vertices, body.faces, position, rotation)
+        return self._scanner.scan(poses)
 
     def render_image(self, width: int = 640, height: int = 480) -> np.ndarray:
         """uint8 RGB (height, width, 3) oblique view of the box and its objects."""
@@ -129,7 +171,7 @@ class PackingSimulator:
         if self._client is not None:
             pb.disconnect(physicsClientId=self._client)
             self._client = None
-            self._placed_body_ids = []
+            self._bodies = {}
 
     def __enter__(self) -> PackingSimulator:
         return self
@@ -186,6 +228,20 @@ class PackingSimulator:
         )
         return body_id
 
+    def _canonical_pose(
+        self, body_id: int, instance: ObjectInstance
+    ) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
+        """Box-frame position, quaternion (x, y, z, w) and rotation matrix of the body's canonical origin."""
+        com_position, com_quaternion = pb.getBasePositionAndOrientation(body_id, physicsClientId=self._require_client())
+        quaternion = normalized_quaternion(com_quaternion)
+        rotation = quaternion_to_matrix(quaternion)
+        return np.asarray(com_position) - rotation @ instance.center_of_mass, quaternion, rotation
+
+    def _fell_out(self, bbox_centre: np.ndarray) -> bool:
+        """Whether a settled bounding-box centre lies beside the box or below its floor."""
+        x, y, z = bbox_centre
+        return not (0.0 <= x <= self._box.length and 0.0 <= y <= self._box.width and z >= 0.0)
+
     def _settle(self, body_id: int) -> float:
         """Step until the body is calm for CALM_DURATION (after min_settle_time) or time runs out."""
         client = self._require_client()
@@ -215,12 +271,6 @@ class PackingSimulator:
         client = self._require_client()
         pb.resetBaseVelocity(body_id, [0.0, 0.0, 0.0], [0.0, 0.0, 0.0], physicsClientId=client)
         pb.changeDynamics(body_id, -1, mass=0.0, physicsClientId=client)
-
-    def _contains(self, point: np.ndarray) -> bool:
-        box = self._box
-        return bool(
-            0.0 <= point[0] <= box.length and 0.0 <= point[1] <= box.width and 0.0 <= point[2] <= box.height
-        )
 
 
 def _existing_file(path: str) -> str:

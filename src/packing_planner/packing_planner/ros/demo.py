@@ -3,7 +3,8 @@
 The PNG shows the plan as sim_node settled it: the settled poses from the
 response are replayed in a local PackingSimulator, each object frozen where it
 came to rest after a single physics step (no new settling), then rendered and
-scanned. Objects that left the box are not shown.
+scanned. Every placement is replayed, so the simulator keeps the objects that
+stick out of the box (shown) and removes again those that fell out (not shown).
 """
 from __future__ import annotations
 
@@ -82,14 +83,12 @@ def replay_png(path: Path, plan: PackingPlan, spec: CaseSpec, config: PackingCon
     instances = {instance.instance_id: instance for instance in build_case(config, spec)[0]}
     with PackingSimulator(config.box, frozen_in_place) as simulator:
         for placement in plan.placements:
-            if placement.inside_box:
-                simulator.place(instances[placement.object_id], placement.settled_position,
-                                placement.settled_quaternion)
+            simulator.place(instances[placement.object_id], placement.settled_position, placement.settled_quaternion)
         return save_plan_png(path, simulator.render_image(), simulator.scan_heightmap(), config.box, plan)
 
 
 def _echo_placement(msg: Any, out: TextIO) -> None:
     position = msg.pose.position
-    state = "stable" if msg.stable else ("unstable" if msg.inside_box else "left the box")
+    state = "stable" if msg.stable else ("unstable" if msg.inside_box else "not inside the box")
     print(f"  placed object {msg.object_id:3d} {msg.object_name:32s} at ({position.x:.3f}, {position.y:.3f}, "
           f"{position.z:.3f}) m, orientation {msg.orientation_index:2d}: {state}", file=out, flush=True)
