@@ -38,3 +38,91 @@ def tiny_instances():
     brick = model("brick", (0.10, 0.08, 0.06), 0.00048)
     cube = model("cube", (0.05, 0.05, 0.05), 0.000125)
     return [ObjectInstance(0, cube, 1.0), ObjectInstance(1, bowl, 1.0), ObjectInstance(2, brick, 1.0)]
+
+
+def _ell():
+    import trimesh
+
+    leg = trimesh.creation.box(extents=(0.03, 0.09, 0.08))
+    leg.apply_translation((0.045, 0, 0.04))
+    foot = trimesh.creation.box(extents=(0.12, 0.09, 0.02))
+    foot.apply_translation((0, 0, 0.01))
+    return trimesh.util.concatenate([leg, foot])
+
+
+def _wedge():
+    import numpy as np
+    import trimesh
+
+    corners = [(x, y, z) for y in (0.0, 0.09) for x, z in ((0.0, 0.0), (0.14, 0.0), (0.0, 0.07))]
+    return trimesh.convex.convex_hull(np.array(corners))
+
+
+def shape_case(folder, items: int = 14):
+    """`items` instances of 8 shapes (boxes, a pole too long for the box, a can, an L, a wedge), meshes in
+    `folder`, already in their canonical frame (bounding box centred in x and y, lowest point at z = 0)."""
+    import numpy as np
+    import trimesh
+
+    from packing_sim.object_model import ObjectInstance, ObjectModel
+
+    meshes = {
+        "brick": lambda: trimesh.creation.box(extents=(0.12, 0.08, 0.06)),
+        "tray": lambda: trimesh.creation.box(extents=(0.20, 0.10, 0.04)),
+        "cube": lambda: trimesh.creation.box(extents=(0.07, 0.07, 0.07)),
+        "slab": lambda: trimesh.creation.box(extents=(0.16, 0.12, 0.03)),
+        "pole": lambda: trimesh.creation.box(extents=(0.45, 0.05, 0.05)),
+        "can": lambda: trimesh.creation.cylinder(radius=0.04, height=0.10, sections=24),
+        "ell": _ell,
+        "wedge": _wedge,
+    }
+    models = []
+    for name, make in meshes.items():
+        mesh = make()
+        low, high = mesh.bounds
+        mesh.apply_translation((-(low[0] + high[0]) / 2, -(low[1] + high[1]) / 2, -low[2]))
+        path = Path(folder) / f"{name}.stl"
+        mesh.export(path)
+        extents = tuple(float(v) for v in mesh.extents)
+        volume = float(mesh.volume)
+        models.append(ObjectModel(
+            f"test/{name}", "", str(path), "", volume, extents, tuple(float(v) for v in mesh.center_mass),
+            volume / float(np.prod(extents)), 1.0, min(extents) / max(extents), True, "easy",
+        ))
+    scales = (1.0, 1.1, 0.9, 1.2, 1.0, 0.8)
+    return [ObjectInstance(i, models[i % len(models)], scales[i % len(scales)]) for i in range(items)]
+
+
+class RecordingPolicy:
+    """A placement policy that remembers its last choice (for AnalyticSimulator)."""
+
+    def __init__(self, policy) -> None:
+        self.policy, self.name, self.last = policy, policy.name, None
+
+    def choose(self, box_heightmap, heightmaps):
+        self.last = self.policy.choose(box_heightmap, heightmaps)
+        return self.last
+
+
+class AnalyticSimulator:
+    """No physics: the recorded choice lands exactly as planned; every third object counts as unstable."""
+
+    def __init__(self, recorder: RecordingPolicy, box_shape) -> None:
+        import numpy as np
+
+        self.recorder = recorder
+        self.heightmap = np.zeros(box_shape, np.float32)
+
+    def place(self, instance, position, quaternion):
+        import numpy as np
+
+        from packing_planner.geometry.box_heightmap import place_on_heightmap
+        from packing_sim.simulator import PlacementOutcome
+
+        c = self.recorder.last
+        self.heightmap = place_on_heightmap(self.heightmap, c.heightmaps, c.row, c.col, c.z)
+        stable = instance.instance_id % 3 != 0
+        return PlacementOutcome(np.asarray(position), np.asarray(quaternion), 0.0, 0.0, stable, True, 0.0)
+
+    def scan_heightmap(self):
+        return self.heightmap

@@ -35,6 +35,7 @@ def test_override_one_field_keeps_the_rest():
         ({"orientations": {"yaw_interval": 1.0}}, r"must divide 2\*pi"),
         ({"box": {"height": -1.0}}, "positive"),
         ({"box": 3}, "must be a mapping"),
+        ({"top_k": 0}, "at least 1"),
     ],
 )
 def test_bad_values_name_the_problem(values, message):

@@ -1,6 +1,7 @@
-"""Whole episodes: heuristics x simulator on small cases, the plan CLI and bad input."""
+"""Whole episodes: heuristics x simulator on small cases, the observer, errors, the plan CLI and bad input."""
 import dataclasses
 import json
+import math
 from pathlib import Path
 
 import cv2
@@ -8,17 +9,20 @@ import numpy as np
 import pytest
 import trimesh
 
+from conftest import AnalyticSimulator, RecordingPolicy, shape_case
 from packing_planner.geometry.box_heightmap import place_on_heightmap
 from packing_planner.evaluation.cases import load_set, physics_ready
 from packing_planner.cli import main
-from packing_planner.evaluation.episode import PolicyPlacer, case_heightmaps, run_episode
+from packing_planner.evaluation.episode import PolicyPlacer, StepAction, case_heightmaps, run_episode
+from packing_planner.evaluation.rewards import StepReward, state_objective
+from packing_planner.policies.base import SequencePolicyError
 from packing_planner.policies.methods import make_method
 from packing_planner.evaluation.planning import plan_case
 from packing_msgs_py.plan import PackingPlan
-from packing_sim.config import BoxSpec, PackingConfig
-from packing_sim.object_model import ObjectInstance
+from packing_sim.config import BoxSpec, HeuristicConfig, PackingConfig
+from packing_sim.object_model import MeshError, ObjectInstance
 from packing_sim.object_sets import draw_case
-from packing_sim.simulator import PackingSimulator
+from packing_sim.simulator import PackingSimulator, SimulationError
 
 CONFIG = PackingConfig()
 BOX = CONFIG.box
@@ -110,7 +114,7 @@ def test_a_failing_placement_does_not_lose_the_rest_of_the_plan(small_case):
     class FlakySimulator(PackingSimulator):
         def place(self, instance, position, quaternion):
             if instance.instance_id == small_case[0].instance_id:
-                raise RuntimeError("gripper fault")
+                raise SimulationError("gripper fault")
             return super().place(instance, position, quaternion)
 
     sequence, policy = make_method("bbox-hm", CONFIG)
@@ -187,6 +191,8 @@ def test_cli_errors_are_clear(tmp_path, capsys):
     assert str(tmp_path / "none") in capsys.readouterr().err
     assert main(["plan", "--method", "teleport"]) == 2
     assert "unknown method 'teleport'" in capsys.readouterr().err
+    assert main(["plan", "--method", "bbox-hm", "--worker-checkpoint", str(tmp_path / "w.ckpt")]) == 2
+    assert "placement policy 'hm' is a heuristic and takes no checkpoint" in capsys.readouterr().err
 
 
 @pytest.mark.parametrize("resolution", [100, 400])
@@ -198,3 +204,262 @@ def test_other_box_resolutions(small_case, resolution):
     assert result.plan.metrics.packed == 6
     # the scan samples pixel centres: at 4 mm pixels round objects can read up to ~2 % under their volume
     assert 0 < result.plan.metrics.pyramidality <= 1.02
+
+
+# --- the policy seam: plans, observer, top-K views, errors (analytic simulator, no physics) ---------
+
+SEAM_CONFIG = CONFIG.replace(heuristics=HeuristicConfig(stable_min_tilt=0.5))  # Stable HM walks further
+NO_PLACE, OVER_LID = "no legal placement", "placement over the lid"
+# (object_id, orientation_index, x, y, z, score) of each placement, skipped (object_id, reason) and J,
+# computed on the code before the policy seam (commit 870d4d8) with seed 5 on shape_case(14).
+EXPECTED_PLANS = {
+    "random": (
+        [
+            (9, 4, 0.19, 0.206, 0.12, 0.0), (13, 4, 0.276, 0.158, 0.044, 0.0), (7, 23, 0.137, 0.233, 0.0495, 0.0),
+            (5, 5, 0.142, 0.216, 0.131, 0.0), (6, 16, 0.186, 0.118, 0.045, 0.0), (11, 5, 0.062, 0.334, 0.064, 0.0),
+            (2, 0, 0.3175, 0.3175, 0.0, 0.0), (8, 0, 0.338, 0.358, 0.063, 0.0), (0, 5, 0.306, 0.262, 0.123, 0.0),
+            (3, 16, 0.128, 0.052, 0.162, 0.0),
+        ],
+        [(1, OVER_LID), (12, NO_PLACE), (10, OVER_LID), (4, NO_PLACE)],
+        0.461125569,
+    ),
+    "bbox-hm": (
+        [
+            (9, 4, 0.0, 0.06, 0.12, -86.403289), (7, 0, 0.125, 0.0495, 0.0, -123.941029),
+            (1, 16, 0.11, 0.164, 0.055, -190.712156), (3, 0, 0.096, 0.236, 0.0, -252.920224),
+            (6, 5, 0.045, 0.164, 0.096, -277.070581), (13, 0, 0.248, 0.044, 0.0, -320.190561),
+            (0, 5, 0.04, 0.184, 0.126, -356.19091), (8, 0, 0.346, 0.036, 0.0, -382.434874),
+            (10, 0, 0.127, 0.199, 0.036, -405.114861), (5, 0, 0.032, 0.276, 0.036, -421.754751),
+            (11, 16, 0.064, 0.144, 0.158, -440.18655), (2, 0, 0.0315, 0.3395, 0.0, -456.314887),
+        ],
+        [(4, NO_PLACE), (12, NO_PLACE)],
+        0.559239718,
+    ),
+    "packit": (
+        [
+            (9, 0, 0.12, 0.06, 0.0, -0.0), (1, 0, 0.11, 0.175, 0.0, -0.0), (3, 0, 0.096, 0.302, 0.0, -0.0),
+            (13, 4, 0.192, 0.274, 0.044, -0.0), (7, 0, 0.297, 0.1715, 0.0, -0.0), (0, 0, 0.252, 0.358, 0.0, -0.0),
+            (6, 0, 0.3, 0.047, 0.0, -0.0), (8, 0, 0.054, 0.266, 0.036, -0.036), (10, 0, 0.337, 0.257, 0.0, -0.0),
+            (11, 0, 0.064, 0.35, 0.036, -0.036), (5, 4, 0.312, 0.324, 0.032, -0.0),
+            (2, 0, 0.3675, 0.1255, 0.0185, -0.0185),
+        ],
+        [(4, NO_PLACE), (12, NO_PLACE)],
+        0.785970594,
+    ),
+    "stable-hm": (
+        [
+            (9, 4, 0.0, 0.06, 0.12, -86.403289), (7, 0, 0.125, 0.0495, 0.0, -123.941029),
+            (1, 16, 0.11, 0.164, 0.055, -190.712156), (3, 0, 0.096, 0.236, 0.0, -252.920224),
+            (6, 5, 0.045, 0.164, 0.096, -277.070581), (13, 0, 0.248, 0.044, 0.0, -320.190561),
+            (0, 16, 0.06, 0.304, 0.076, -356.19101), (8, 0, 0.346, 0.036, 0.0, -382.434874),
+            (10, 0, 0.127, 0.199, 0.036, -405.114861), (5, 0, 0.032, 0.34, 0.0, -421.755031),
+            (11, 0, 0.288, 0.136, 0.0, -440.187009), (2, 0, 0.2555, 0.1195, 0.024, -456.315167),
+        ],
+        [(4, NO_PLACE), (12, NO_PLACE)],
+        0.559239717,
+    ),
+    "volume+random-legal": (
+        [
+            (9, 5, 0.206, 0.0, 0.12, 0.0), (1, 4, 0.114, 0.305, 0.11, 0.0), (3, 4, 0.19, 0.278, 0.096, 0.0),
+            (13, 5, 0.354, 0.152, 0.044, 0.0), (7, 15, 0.3135, 0.048, 0.077, 0.0),
+            (0, 16, 0.15, 0.232, 0.232, 0.0), (6, 3, 0.297, 0.296, 0.086552, 0.0),
+            (8, 17, 0.01, 0.278, 0.036, 0.0), (10, 0, 0.359, 0.263, 0.166552, 0.0),
+            (11, 16, 0.334, 0.09, 0.164, 0.0), (5, 5, 0.068, 0.04, 0.032, 0.0), (2, 0, 0.0415, 0.3435, 0.072, 0.0),
+        ],
+        [(4, NO_PLACE), (12, NO_PLACE)],
+        0.466712492,
+    ),
+    "random+stable-hm": (
+        [
+            (9, 4, 0.0, 0.06, 0.12, -86.403289), (13, 0, 0.092, 0.044, 0.0, -129.522504),
+            (1, 16, 0.11, 0.164, 0.055, -196.293653), (7, 0, 0.213, 0.0495, 0.0, -233.831916),
+            (10, 0, 0.035, 0.199, 0.0, -256.511607), (5, 0, 0.08, 0.04, 0.11, -273.151653),
+            (6, 5, 0.045, 0.236, 0.06, -297.302967), (11, 0, 0.156, 0.212, 0.0, -315.734454),
+            (2, 0, 0.0315, 0.1955, 0.07, -331.862151), (8, 0, 0.146, 0.2, 0.024, -358.106751),
+            (0, 1, 0.332, 0.06, 0.0, -394.107065), (3, 1, 0.296, 0.216, 0.0, -456.316036),
+        ],
+        [(12, NO_PLACE), (4, NO_PLACE)],
+        0.559178771,
+    ),
+}
+
+
+@pytest.fixture(scope="module")
+def shapes(tmp_path_factory):
+    """shape_case(14) and its per-orientation heightmaps."""
+    case = shape_case(tmp_path_factory.mktemp("shapes"))
+    heightmaps, _ = case_heightmaps(case, SEAM_CONFIG)
+    return case, heightmaps
+
+
+def analytic_episode(shapes, method, config=SEAM_CONFIG, sequence=None, simulator=None, **kwargs):
+    """run_episode of a method on the shapes, physics replaced by AnalyticSimulator."""
+    case, heightmaps = shapes
+    method_sequence, policy = make_method(method, config, seed=5)
+    recorder = RecordingPolicy(policy)
+    plan = PackingPlan(method, "shapes", 5, len(case))
+    run_episode(
+        case, sequence or method_sequence, PolicyPlacer(recorder, heightmaps, config.box.pixel_size),
+        simulator or AnalyticSimulator(recorder, config.box.shape), config, plan, **kwargs,
+    )
+    return plan
+
+
+@pytest.mark.parametrize("method", sorted(EXPECTED_PLANS))
+def test_heuristic_plans_are_unchanged_by_the_policy_seam(shapes, method):
+    placements, skipped, objective = EXPECTED_PLANS[method]
+    plan = analytic_episode(shapes, method)
+    assert [(p.object_id, p.orientation_index, *(round(v, 6) for v in p.position), round(p.score, 6))
+            for p in plan.placements] == placements
+    assert [(s["object_id"], s["reason"]) for s in plan.skipped] == skipped
+    assert round(plan.metrics.objective, 9) == objective
+
+
+@pytest.mark.parametrize("method", ["stable-hm", "random"])
+def test_observer_sees_each_step_and_the_rewards_add_up_to_the_final_objective(shapes, method):
+    steps = []
+    plan = analytic_episode(shapes, method, observer=lambda *step: steps.append(step))
+    over_lid = sum(s["reason"] == OVER_LID for s in plan.skipped)
+    assert len(steps) == len(plan.placements) + over_lid
+    first_state = steps[0][0]
+    assert first_state.packed_volume == 0 and state_objective(first_state, SEAM_CONFIG).objective == 0
+    for (state, action, reward, next_state), following in zip(steps, steps[1:] + [None]):
+        assert isinstance(action, StepAction) and isinstance(reward, StepReward)
+        assert action.instance in state.remaining and action.instance not in next_state.remaining
+        before, after = state_objective(state, SEAM_CONFIG), state_objective(next_state, SEAM_CONFIG)
+        assert reward.d_objective == pytest.approx(after.objective - before.objective)
+        made = len(next_state.stable_flags) == len(state.stable_flags) + 1
+        assert reward.stability == float(made and next_state.stable_flags[-1])
+        if not made:
+            assert (reward.d_compactness, reward.d_pyramidality, reward.d_objective) == (0.0, 0.0, 0.0)
+        if following is not None:
+            assert following[0] is next_state
+    final = plan.metrics
+    assert math.fsum(r.d_objective for _, _, r, _ in steps) == pytest.approx(final.objective, abs=1e-12)
+    assert math.fsum(r.d_compactness for _, _, r, _ in steps) == pytest.approx(final.compactness, abs=1e-12)
+    assert math.fsum(r.d_pyramidality for _, _, r, _ in steps) == pytest.approx(final.pyramidality, abs=1e-12)
+    assert state_objective(steps[-1][3], SEAM_CONFIG).stability == final.stability
+
+
+def test_a_placement_keeps_its_action_and_candidates(shapes):
+    steps = []
+    analytic_episode(shapes, "stable-hm", observer=lambda *step: steps.append(step))
+    for _, action, _, _ in steps:
+        decision = action.decision
+        placed = decision.action
+        assert placed.orientation_index == decision.orientation_index
+        walked = placed.candidates
+        assert 1 <= len(walked) <= SEAM_CONFIG.heuristics.stable_max_candidates
+        first, last = ((walked.orientation_index[k], walked.row[k], walked.col[k]) for k in (0, -1))
+        assert (placed.orientation_index, placed.row, placed.col) in (last, first)  # first: HM's, as fallback
+    assert any(len(action.decision.action.candidates) > 1 for _, action, _, _ in steps)
+
+
+class TopKSequence:
+    """A manager that, like a learned one, ranks only the state's top-K candidates and reads their views."""
+
+    name = "top-k"
+
+    def __init__(self) -> None:
+        self.states = []
+
+    def rank(self, state):
+        self.states.append(state)
+        views = [candidate.views for candidate in state.candidates]
+        order = np.argsort([-float(v[4].max()) for v in views], kind="stable")  # tallest top view first
+        return [state.candidates[i].instance for i in order]
+
+
+def test_the_state_carries_the_top_k_by_bounding_box_with_views_computed_once(shapes, monkeypatch):
+    import packing_planner.policies.state as state_module
+
+    computed = []
+    views_of = state_module.square_principal_views
+    monkeypatch.setattr(state_module, "square_principal_views",
+                        lambda mesh, pixel_size: computed.append(1) or views_of(mesh, pixel_size))
+    case, _ = shapes
+    analytic_episode(shapes, "bbox-hm")
+    assert computed == []  # heuristics never look at the views
+    config = SEAM_CONFIG.replace(top_k=3)
+    manager = TopKSequence()
+    plan = analytic_episode(shapes, "bbox-hm", config=config, sequence=manager)
+    for state in manager.states:
+        expected = sorted(state.remaining, key=lambda o: (-o.bbox_volume, o.instance_id))[:3]
+        assert [c.instance for c in state.candidates] == expected
+        assert all(c.views.shape[0] == 6 and c.views.shape[1] == c.views.shape[2] for c in state.candidates)
+    seen = {c.instance.instance_id for state in manager.states for c in state.candidates}
+    assert len(computed) == len(seen)  # once per instance for the whole episode
+    assert plan.metrics.packed == 12 and {s["object_id"] for s in plan.skipped} == {4, 12}
+
+
+def test_a_sequence_policy_that_ranks_nothing_is_a_clear_error(shapes):
+    class Lazy:
+        name = "lazy"
+
+        def rank(self, state):
+            return []
+
+    with pytest.raises(SequencePolicyError, match="'lazy' ranked none of the 14 remaining objects"):
+        analytic_episode(shapes, "bbox-hm", sequence=Lazy())
+
+
+class FailingSimulator(AnalyticSimulator):
+    """Raises `error` when placing object `failing_id`."""
+
+    def __init__(self, recorder, failing_id, error):
+        super().__init__(recorder, SEAM_CONFIG.box.shape)
+        self.failing_id, self.error = failing_id, error
+
+    def place(self, instance, position, quaternion):
+        if instance.instance_id == self.failing_id:
+            raise self.error
+        return super().place(instance, position, quaternion)
+
+
+def failing_episode(shapes, error):
+    case, heightmaps = shapes
+    sequence, policy = make_method("bbox-hm", SEAM_CONFIG)
+    recorder = RecordingPolicy(policy)
+    plan = PackingPlan("bbox-hm", "shapes", 0, len(case))
+    simulator = FailingSimulator(recorder, 7, error)
+    run_episode(case, sequence, PolicyPlacer(recorder, heightmaps, BOX.pixel_size), simulator, SEAM_CONFIG, plan)
+    return plan
+
+
+@pytest.mark.parametrize("error", [SimulationError("engine failure"), MeshError("/m/ell.stl", "broken")])
+def test_an_engine_error_leaves_that_object_out(shapes, error):
+    plan = failing_episode(shapes, error)
+    assert [s["reason"] for s in plan.skipped if s["object_id"] == 7] == [f"simulation failed: {error}"]
+    assert plan.metrics.packed == 11
+
+
+def test_other_errors_propagate_out_of_the_episode(shapes):
+    with pytest.raises(KeyError, match="a bug"):
+        failing_episode(shapes, KeyError("a bug"))
+
+
+def test_a_dead_node_ends_the_episode_but_a_refused_placement_only_skips_it(shapes):
+    pytest.importorskip("packing_msgs", reason="packing_msgs is not built; run scripts/build_interfaces.sh .venv")
+    from packing_msgs.msg import ObjectViews
+    from packing_msgs.srv import ApplyPlacement
+
+    from packing_planner.ros.remote import RemoteCallError, RemoteSimulator
+
+    class Caller:
+        """A ServiceCaller stand-in: sim_node refuses each placement, and stops answering at object 7."""
+
+        def call(self, request):
+            if request.placement.object_id == 7:
+                raise RemoteCallError("sim_node did not answer /packing/apply_placement within 3 s")
+            return ApplyPlacement.Response(success=False, message="apply_placement: broken mesh")
+
+    case, heightmaps = shapes
+    sequence, policy = make_method("bbox-hm", SEAM_CONFIG)
+    catalog = {o.instance_id: ObjectViews(object_id=o.instance_id, name=o.model.name, mesh_path=o.model.mesh_path,
+                                          scale=o.scale) for o in case}
+    simulator = RemoteSimulator(Caller(), np.zeros(BOX.shape, np.float32), catalog)
+    plan = PackingPlan("bbox-hm", "shapes", 0, len(case))
+    with pytest.raises(RemoteCallError, match="sim_node did not answer"):
+        run_episode(case, sequence, PolicyPlacer(policy, heightmaps, BOX.pixel_size), simulator, SEAM_CONFIG, plan)
+    refused = [s for s in plan.skipped if s["reason"].startswith("simulation failed")]
+    assert refused and refused[0]["reason"] == "simulation failed: sim_node: apply_placement: broken mesh"

@@ -1,11 +1,22 @@
-"""Heuristic placement and sequence policies on scenes whose answers are known."""
+"""Heuristic placement and sequence policies on scenes whose answers are known; the policy registry."""
 import numpy as np
 import pytest
 
 from packing_sim.config import HeuristicConfig, OrientationConfig, PackingConfig
 from packing_planner.geometry.box_heightmap import place_on_heightmap
 from packing_planner.geometry.landing import footprint_corner, landing_height_map
-from packing_planner.policies.methods import METHODS, UnknownMethodError, make_method, method_parts
+from packing_planner.policies.methods import (
+    METHODS,
+    PLACEMENTS,
+    SEQUENCES,
+    CheckpointError,
+    NodePolicies,
+    PolicyKind,
+    UnknownMethodError,
+    make_method,
+    method_factories,
+    method_parts,
+)
 from packing_planner.geometry.object_heightmaps import OrientedHeightmaps
 from packing_planner.geometry.orientations import orientation_set
 from packing_planner.policies.base import PackingState
@@ -18,6 +29,7 @@ from packing_planner.policies.placement import (
 )
 from packing_planner.policies.placement_search import hm_candidates, local_landing_height, refine_coarse
 from packing_planner.policies.sequence import BoundingBoxSequence, VolumeSequence
+from packing_planner.policies.state import top_k_by_bbox
 import math
 
 from packing_planner.policies.static_stability import is_statically_stable, tipping_angle
@@ -209,3 +221,135 @@ def test_method_names():
     for bad in ("bbox-pp", "bbox+teleport", ""):
         with pytest.raises(UnknownMethodError, match="unknown method"):
             method_parts(bad)
+
+
+# --- actions and candidates ---------------------------------------------------------------------------
+
+
+def stepped_box() -> np.ndarray:
+    box = empty_box()
+    box[:, :100] = 0.05  # left half raised
+    box[120:, 150:] = 0.12
+    return box
+
+
+@pytest.mark.parametrize("hm_resolution", [100, 200])
+def test_hm_keeps_its_whole_ranking_as_candidates_at_box_resolution(hm_resolution):
+    oriented = [cuboid(30, 20, 0.04, index=0), cuboid(20, 30, 0.04, index=1), cuboid(30, 15, 0.06, index=4)]
+    policy = HeightmapMinimization(BOX, HeuristicConfig(hm_resolution=hm_resolution))
+    box = stepped_box()
+    choice = policy.choose(box, oriented)
+    ranked = choice.candidates
+    coarse, pooled = hm_candidates(box, oriented, 200 // hm_resolution, BOX.height, 0.01, PX)
+    assert len(ranked) == coarse.score.size > 100
+    assert choice.action.candidates is ranked
+    assert (ranked.orientation_index[0], ranked.row[0], ranked.col[0]) == (
+        choice.action.orientation_index, choice.row, choice.col)
+    assert ranked.score[0] == choice.score and np.all(np.diff(ranked.score) <= 0)
+    assert set(ranked.orientation_index.tolist()) == {0, 1, 4}  # orientation indices, not list positions
+    for k in range(0, coarse.score.size, 211):
+        index = int(coarse.orientation[k])
+        row, col, _ = refine_coarse(box, oriented[index], pooled[index].bottom, coarse.row[k], coarse.col[k],
+                                    200 // hm_resolution)
+        assert (ranked.row[k], ranked.col[k]) == (row, col)
+
+
+def test_stable_hm_keeps_the_candidates_it_walked(monkeypatch):
+    import packing_planner.policies.placement as placement
+
+    config = HeuristicConfig(hm_resolution=200, stable_max_candidates=40)
+    plate = t_shaped_plate()
+    fallback = StableHeightmapMinimization(BOX, config).choose(empty_box(), [plate])
+    assert len(fallback.candidates) == 40  # nothing stable: all walked, HM's first choice taken
+    assert (fallback.candidates.row[0], fallback.candidates.col[0]) == (fallback.row, fallback.col)
+    checks = []
+    monkeypatch.setattr(placement, "is_statically_stable", lambda *args: checks.append(1) or len(checks) == 3)
+    third = StableHeightmapMinimization(BOX, config).choose(empty_box(), [plate])
+    walked = third.candidates
+    assert len(walked) == 3 and (walked.row[-1], walked.col[-1]) == (third.row, third.col)
+    assert list(walked.row[:2]) + list(walked.col[:2]) == list(fallback.candidates.row[:2]) + list(
+        fallback.candidates.col[:2])
+    assert walked.score[-1] == third.score and np.all(np.diff(walked.score) <= 0)
+
+
+def test_policies_without_a_ranking_keep_no_candidates():
+    oriented = [cuboid(30, 20, 0.04, index=3)]
+    for policy in (RandomPlacement(BOX, 1), RandomLegalPlacement(BOX, 1), PackItPlacement(BOX)):
+        choice = policy.choose(empty_box(), oriented)
+        action = choice.action
+        assert action.candidates is None
+        assert (action.orientation_index, action.row, action.col) == (3, choice.row, choice.col)
+
+
+def test_top_k_by_bounding_box_breaks_ties_by_instance_id(tiny_instances):
+    from packing_sim.object_model import ObjectInstance
+
+    twins = [ObjectInstance(5, tiny_instances[2].model, 1.0), *tiny_instances]
+    assert [o.instance_id for o in top_k_by_bbox(twins, 3)] == [1, 2, 5]
+    assert [o.instance_id for o in top_k_by_bbox(twins, None)] == [1, 2, 5, 0]
+    state = PackingState(empty_box(), twins, 0.0, top_k=2)
+    assert [c.instance.instance_id for c in state.candidates] == [1, 2]
+    with pytest.raises(ValueError, match="no view cache"):
+        state.candidates[0].views
+
+
+# --- factories and checkpoints ---------------------------------------------------------------------
+
+
+class FakeLearned:
+    """A learned placement policy stand-in: counts checkpoint loads; its model is the file's text."""
+
+    loads = 0
+
+    @classmethod
+    def load(cls, path):
+        cls.loads += 1
+        return path.read_text()
+
+    def __init__(self, model, seed):
+        self.name, self.model, self.seed = "fake", model, seed
+
+
+@pytest.fixture
+def fake_learned(monkeypatch, tmp_path):
+    FakeLearned.loads = 0
+    monkeypatch.setitem(PLACEMENTS, "fake", PolicyKind(lambda config, seed, model: FakeLearned(model, seed),
+                                                       FakeLearned.load))
+    checkpoint = tmp_path / "fake.ckpt"
+    checkpoint.write_text("weights")
+    return checkpoint
+
+
+def test_a_heuristic_given_a_checkpoint_is_a_clear_error(tmp_path):
+    with pytest.raises(CheckpointError, match="'hm' is a heuristic and takes no checkpoint"):
+        make_method("bbox-hm", PackingConfig(), placement_checkpoint=tmp_path / "w.ckpt")
+    with pytest.raises(CheckpointError, match="sequence policy 'bbox' is a heuristic"):
+        method_factories("stable-hm", sequence_checkpoint="m.ckpt")
+    with pytest.raises(CheckpointError, match="placement policy 'hm' is a heuristic"):
+        NodePolicies("placement", PLACEMENTS, "hm", "w.ckpt")
+
+
+def test_a_learned_policy_reads_its_checkpoint_once_and_builds_one_policy_per_episode(fake_learned):
+    with pytest.raises(CheckpointError, match="'fake' is learned: give the checkpoint"):
+        method_factories("bbox+fake")
+    with pytest.raises(CheckpointError, match="not found"):
+        make_method("bbox+fake", PackingConfig(), placement_checkpoint=fake_learned.with_name("missing.ckpt"))
+    _sequence, placement = method_factories("bbox+fake", placement_checkpoint=fake_learned)
+    assert FakeLearned.loads == 0  # lazily: nothing read until a policy is built
+    policies = [placement(PackingConfig(), seed) for seed in range(3)]
+    assert FakeLearned.loads == 1 and [p.seed for p in policies] == [0, 1, 2]
+    assert {p.model for p in policies} == {"weights"} and len({id(p) for p in policies}) == 3
+
+
+def test_a_node_reads_its_policys_checkpoint_at_start_and_only_that_one(fake_learned):
+    node = NodePolicies("placement", PLACEMENTS, "fake", str(fake_learned))
+    assert FakeLearned.loads == 1
+    for episode in range(3):
+        node.factory("fake")(PackingConfig(), episode)
+        node.factory("hm")(PackingConfig(), episode)
+    assert FakeLearned.loads == 1
+    other = NodePolicies("placement", PLACEMENTS, "hm", "")
+    with pytest.raises(CheckpointError, match="loads a checkpoint only for 'hm'"):
+        other.factory("fake")
+    with pytest.raises(UnknownMethodError, match="unknown sequence policy 'teleport'"):
+        NodePolicies("sequence", SEQUENCES, "teleport", None)

@@ -171,6 +171,85 @@ def test_parameter_overrides_change_single_fields_and_bad_ones_are_rejected():
         unflatten_config({"top_k": 5, "top_k.inner": 1})
 
 
+class FakeNode:
+    """Just enough of an rclpy node for service_callback: a logger that keeps its lines."""
+
+    def __init__(self) -> None:
+        self.lines: list[tuple[str, str]] = []
+        node = self
+
+        class Logger:
+            def warning(self, text):
+                node.lines.append(("warning", text))
+
+            def error(self, text):
+                node.lines.append(("error", text))
+
+        self.logger = Logger()
+
+    def get_logger(self):
+        return self.logger
+
+
+class Answer:
+    success = True
+    message = ""
+
+
+def test_the_shared_service_handler_answers_request_errors_and_logs_internal_ones():
+    from packing_sim.node_runner import service_callback
+
+    @service_callback("demo_service", (ValueError,))
+    def serve(node, request, response):
+        if request == "bad":
+            raise ValueError("field x must be positive")
+        if request == "bug":
+            raise KeyError("oops")
+        response.message = "done"
+        return response
+
+    node = FakeNode()
+    assert serve(node, "good", Answer()).message == "done"
+    bad = serve(node, "bad", Answer())
+    assert not bad.success and bad.message == "demo_service: field x must be positive"
+    bug = serve(node, "bug", Answer())
+    assert not bug.success and bug.message == "demo_service: internal error (KeyError: 'oops')"
+    assert [level for level, _ in node.lines] == ["warning", "error", "warning"]
+    assert "Traceback" in node.lines[1][1]
+
+
+def test_the_worker_reads_its_checkpoint_once_at_start(monkeypatch, tmp_path):
+    from packing_planner.policies.methods import PLACEMENTS, CheckpointError, PolicyKind
+    from packing_planner.ros.worker_node import PlacementRequestError, PlacementWorker
+
+    loads = []
+    monkeypatch.setitem(PLACEMENTS, "fake", PolicyKind(
+        lambda config, seed, model: ("fake", model, seed), lambda path: loads.append(path) or path.read_text()))
+    checkpoint = tmp_path / "worker.ckpt"
+    checkpoint.write_text("weights")
+    worker = PlacementWorker(PackingConfig(), "fake", checkpoint=str(checkpoint))
+    assert loads == [checkpoint]
+    policies = [worker.policy("fake", 0, f"episode {n}") for n in range(3)]
+    assert loads == [checkpoint] and policies[2] == ("fake", "weights", 0)
+    assert worker.policy("hm", 0, "episode 0").name == "hm"
+    with pytest.raises(CheckpointError, match="'hm' is a heuristic and takes no checkpoint"):
+        PlacementWorker(PackingConfig(), "hm", checkpoint=str(checkpoint))
+    plain = PlacementWorker(PackingConfig(), "hm", checkpoint="")
+    with pytest.raises(PlacementRequestError, match="'fake' is learned"):
+        plain.policy("fake", 0, "")
+
+
+def test_select_object_chooses_among_the_episodes_top_k(tiny_instances):
+    from packing_planner.policies.sequence import VolumeSequence
+    from packing_planner.ros.manager_node import select_object
+
+    empty = np.zeros(BOX_SHAPE, np.float32)
+    for top_k, expected in ((1, 1), (2, 2), (3, 2)):  # bbox: bowl > brick > cube; volume: brick > bowl > cube
+        config = PackingConfig().replace(top_k=top_k)
+        chosen, score = select_object(VolumeSequence(), "volume", empty, tiny_instances, config)
+        assert chosen.instance_id == expected and score == pytest.approx(chosen.volume)
+
+
 # --- the running suite ------------------------------------------------------------------------------
 
 

@@ -16,7 +16,14 @@ from packing_sim.object_model import MeshError
 from packing_sim.mesh_sources import ObjectSourceError
 
 from packing_sim.config import ConfigError, PackingConfig, load_config
-from packing_planner.policies.methods import BEST_HEURISTIC, PLACEMENTS, SEQUENCES, UnknownMethodError, method_parts
+from packing_planner.policies.methods import (
+    BEST_HEURISTIC,
+    PLACEMENTS,
+    SEQUENCES,
+    UnknownMethodError,
+    method_factories,
+    method_parts,
+)
 
 LOG = logging.getLogger("packing")
 DEFAULT_METHODS = "random,bbox-hm,packit,stable-hm"
@@ -63,10 +70,13 @@ def cmd_plan(args: argparse.Namespace) -> int:
     from packing_planner.evaluation.planning import plan_case, write_plan_json, write_plan_png
 
     config = _config(args)
-    method_parts(args.method)  # fail on a typo before any work
+    method_factories(args.method, args.manager_checkpoint, args.worker_checkpoint)  # fail on a typo before any work
     _pool, models = _load(config, args)
     case = prepare_case(config, models, args.items, args.seed, workers=args.workers)
-    result = plan_case(config, case, args.method, args.seed, args.set)
+    result = plan_case(
+        config, case, args.method, args.seed, args.set,
+        sequence_checkpoint=args.manager_checkpoint, placement_checkpoint=args.worker_checkpoint,
+    )
     try:
         json_path = write_plan_json(args.json, result.plan)
         png_path = write_plan_png(args.png, result, config) if args.png else None
@@ -234,6 +244,8 @@ def build_parser() -> argparse.ArgumentParser:
     p.add_argument("--items", type=int, default=50)
     p.add_argument("--seed", type=int, default=0)
     p.add_argument("--method", default=BEST_HEURISTIC)
+    p.add_argument("--manager-checkpoint", help="checkpoint of a learned sequence policy (heuristics take none)")
+    p.add_argument("--worker-checkpoint", help="checkpoint of a learned placement policy (heuristics take none)")
     p.add_argument("--json", default="plan.json")
     p.add_argument("--png", default="plan.png")
     _add_common(p)

@@ -153,6 +153,10 @@ class PackingConfig:
     cases: CaseConfig = field(default_factory=CaseConfig)
     top_k: int = 20  # the manager scores at most this many candidates (largest bbox volume)
 
+    def __post_init__(self) -> None:
+        if self.top_k < 1:
+            raise ConfigError(f"top_k={self.top_k} must be at least 1 (the candidates the manager chooses from)")
+
     def replace(self, **sections: Any) -> "PackingConfig":
         """Copy with whole sections or fields replaced, e.g. replace(box=BoxSpec(resolution=100))."""
         return dataclasses.replace(self, **sections)

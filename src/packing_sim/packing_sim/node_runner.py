@@ -1,9 +1,11 @@
-"""The `main` every node of the suite shares: init, spin, clean shutdown."""
+"""What every node of the suite shares: `main` (init, spin, clean shutdown) and service error answers."""
 from __future__ import annotations
 
 import faulthandler
+import functools
 import logging
 import sys
+import traceback
 from typing import Any, Callable
 
 import rclpy
@@ -46,3 +48,33 @@ def failed_response(node: Node, response: Any, message: str) -> Any:
     response.success = False
     response.message = message
     return response
+
+
+ServiceCallback = Callable[[Any, Any, Any], Any]  # (node, request, response) -> response
+
+
+def service_callback(
+    service: str, request_errors: tuple[type[Exception], ...]
+) -> Callable[[ServiceCallback], ServiceCallback]:
+    """Decorate a node's service callback so that it always answers.
+
+    A request error (one of `request_errors`: the request cannot be served, the
+    message says why) becomes a failed response "SERVICE: message"; any other
+    exception is logged with its traceback and answered as a failed response
+    "SERVICE: internal error (Type: message)".
+    """
+
+    def decorate(callback: ServiceCallback) -> ServiceCallback:
+        @functools.wraps(callback)
+        def answer(node: Node, request: Any, response: Any) -> Any:
+            try:
+                return callback(node, request, response)
+            except request_errors as err:
+                return failed_response(node, response, f"{service}: {err}")
+            except Exception as err:  # noqa: BLE001 - a service must answer, never die
+                node.get_logger().error(traceback.format_exc())
+                return failed_response(node, response, f"{service}: internal error ({type(err).__name__}: {err})")
+
+        return answer
+
+    return decorate

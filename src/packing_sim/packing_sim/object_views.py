@@ -164,3 +164,10 @@ def principal_views(
         views[sees_min_side][window] = np.where(covered, columns.bounds_max[2] - columns.lower, 0.0)
         views[sees_max_side][window] = np.where(covered, columns.upper - columns.bounds_min[2], 0.0)
     return views
+
+
+def square_principal_views(mesh: trimesh.Trimesh, pixel_size: float) -> np.ndarray:
+    """principal_views on a square canvas just big enough for the mesh's largest extent (as sim_node sends them)."""
+    check_mesh_inputs(mesh, pixel_size)
+    side = grid_cells(float(np.max(mesh.extents)), pixel_size)
+    return principal_views(mesh, pixel_size, (side, side))

@@ -40,21 +40,24 @@ from packing_msgs_py import (
     pose_to_msg,
 )
 from packing_sim.case_spec import CaseSpec, CaseSpecError, build_case, case_spec_from_request
-from packing_sim.node_runner import failed_response, run_node
+from packing_sim.node_runner import run_node, service_callback
 from packing_sim.config import ConfigError, PackingConfig
 from packing_sim.mesh_sources import ObjectSourceError
 from packing_sim.object_model import MeshError, ObjectInstance
-from packing_sim.object_views import ObjectHeightmapError, grid_cells, principal_views
+from packing_sim.object_views import ObjectHeightmapError, square_principal_views
 from packing_sim.ros_config import declare_config_parameters, declare_node_parameter
 from packing_sim.simulator import PackingSimulator, PlacementOutcome, SimulationError
 
 BOX_FRAME = "box"
 LATCHED_QOS = QoSProfile(depth=1, durability=DurabilityPolicy.TRANSIENT_LOCAL, reliability=ReliabilityPolicy.RELIABLE)
-REQUEST_ERRORS = (CaseSpecError, MeshError, ObjectSourceError, ObjectHeightmapError)  # answered, not logged
 
 
 class SceneError(ValueError):
     """A request does not fit the current scene (no scene, unknown or repeated object id)."""
+
+
+RESET_ERRORS = (CaseSpecError, MeshError, ObjectSourceError, ObjectHeightmapError)  # answered, not logged
+APPLY_ERRORS = (SceneError, MessageValidationError, MeshError)
 
 
 @dataclass
@@ -70,11 +73,7 @@ def object_views_message(instance: ObjectInstance, pixel_size: float, with_views
     """The catalog entry of an instance: sizes, centre of mass and (with_views) its six principal
     views (front, rear, left, right, top, bottom) on a square canvas just big enough for it, at the
     box heightmap's pixel size."""
-    views = None
-    if with_views:
-        mesh = instance.scaled_mesh()
-        side = grid_cells(float(np.max(mesh.extents)), pixel_size)
-        views = principal_views(mesh, pixel_size, (side, side))
+    views = square_principal_views(instance.scaled_mesh(), pixel_size) if with_views else None
     return object_views_to_msg(
         instance.instance_id, instance.model.name, instance.model.mesh_path, instance.scale, instance.volume,
         instance.extents, views, center_of_mass=instance.center_of_mass,
@@ -141,19 +140,14 @@ class SimNode(Node):
         self.heightmap_publisher.publish(heightmap_to_image(self.scene.box_heightmap(), BOX_FRAME))
         self.get_logger().info("ready: /packing/reset_scene, /packing/apply_placement")
 
+    @service_callback("reset_scene", RESET_ERRORS)
     def on_reset_scene(self, request: ResetScene.Request, response: ResetScene.Response) -> ResetScene.Response:
-        try:
-            spec = case_spec_from_request(request)
-            with self.generation_lock:
-                self.scene_generation += 1
-                generation = self.scene_generation
-            instances, errors, heightmap = self.scene.reset(spec)
-            catalog = self._catalog(instances, with_views=not request.skip_views)
-        except REQUEST_ERRORS as err:
-            return failed_response(self, response, f"reset_scene: {err}")
-        except Exception as err:  # noqa: BLE001 - a service must answer, never die
-            self.get_logger().error(traceback.format_exc())
-            return failed_response(self, response, f"reset_scene: internal error ({type(err).__name__}: {err})")
+        spec = case_spec_from_request(request)
+        with self.generation_lock:
+            self.scene_generation += 1
+            generation = self.scene_generation
+        instances, errors, heightmap = self.scene.reset(spec)
+        catalog = self._catalog(instances, with_views=not request.skip_views)
         response.catalog = catalog
         response.box_heightmap = heightmap_to_image(heightmap, BOX_FRAME, self.get_clock().now())
         response.success = True
@@ -187,18 +181,13 @@ class SimNode(Node):
         except Exception:  # noqa: BLE001 - a background thread must not die silently
             self.get_logger().error(f"catalog views failed:\n{traceback.format_exc()}")
 
+    @service_callback("apply_placement", APPLY_ERRORS)
     def on_apply_placement(
         self, request: ApplyPlacement.Request, response: ApplyPlacement.Response
     ) -> ApplyPlacement.Response:
         placement = request.placement
-        try:
-            position, quaternion = msg_to_pose(placement.pose)
-            outcome, heightmap = self.scene.apply(placement.object_id, position, quaternion)
-        except (SceneError, MessageValidationError, MeshError) as err:
-            return failed_response(self, response, f"apply_placement: {err}")
-        except Exception as err:  # noqa: BLE001 - a service must answer, never die
-            self.get_logger().error(traceback.format_exc())
-            return failed_response(self, response, f"apply_placement: internal error ({type(err).__name__}: {err})")
+        position, quaternion = msg_to_pose(placement.pose)
+        outcome, heightmap = self.scene.apply(placement.object_id, position, quaternion)
         result = placement
         result.settled_pose = pose_to_msg(outcome.settled_position, outcome.settled_quaternion)
         result.stable = bool(outcome.stable)

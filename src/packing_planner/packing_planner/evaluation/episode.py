@@ -2,32 +2,43 @@
 
 The episode ends when every object is in the box or no remaining object has a
 legal placement. An object found without a legal placement is dropped for good
-(the box only fills up), and so is one whose placement raised an error: the
-rest of the plan goes on. So is an object that the placement policy puts over
-the lid (only a policy that does not check the lid, like the Random baseline,
-does): it is not placed, and the episode goes on with the others. The same
-loop runs in-process (`packing plan`) and over ROS services (manager_node),
-through the two small protocols below.
+(the box only fills up), and so is one whose placement failed in the engine
+(ENGINE_ERRORS: a bad mesh, a failed simulation): the rest of the plan goes
+on. So is an object that the placement policy puts over the lid (only a
+policy that does not check the lid, like the Random baseline, does): it is not
+placed, and the episode goes on with the others. The same loop runs
+in-process (`packing plan`) and over ROS services (manager_node), through the
+two small protocols below.
+
+Each step (a decided placement) can be observed as (state, action, reward,
+next state) for a replay buffer; the reward terms (evaluation.rewards) come
+from J(s) computed as episode_metrics computes J, so the dJ of an episode add
+up to its final J.
 """
 from __future__ import annotations
 
 import logging
 import time
-from dataclasses import dataclass
+from dataclasses import dataclass, replace
 from typing import Callable, Protocol, Sequence
 
 import numpy as np
 
 from packing_msgs_py.plan import EpisodeMetrics, PackingPlan, PlannedPlacement
 from packing_sim.config import PackingConfig
-from packing_sim.object_model import ObjectInstance
-from packing_sim.simulator import PlacementOutcome
+from packing_sim.object_model import MeshError, ObjectInstance
+from packing_sim.simulator import PlacementOutcome, SimulationError
 
+from packing_planner.evaluation.metrics import objective_terms
+from packing_planner.evaluation.rewards import StepReward, step_reward
 from packing_planner.geometry.box_heightmap import validate_heightmap
 from packing_planner.geometry.landing import over_lid, placement_pose
-from packing_planner.evaluation.metrics import compactness, objective, pyramidality, stability_rate
 from packing_planner.geometry.object_heightmaps import OrientedHeightmaps, instance_heightmaps
-from packing_planner.policies.base import PackingState, PlacementPolicy, SequencePolicy
+from packing_planner.policies.base import PlacementAction, PlacementPolicy, SequencePolicy, SequencePolicyError
+from packing_planner.policies.state import ObjectViewCache, PackingState
+
+
+ENGINE_ERRORS: tuple[type[Exception], ...] = (MeshError, SimulationError)  # one object fails; the plan goes on
 
 
 @dataclass(frozen=True)
@@ -39,6 +50,18 @@ class PlacementDecision:
     orientation_index: int
     score: float
     top_height: float  # m above the box floor of the object's planned top
+    action: PlacementAction | None = None  # heightmap terms and candidates; None over ROS (the message has none)
+
+
+@dataclass(frozen=True)
+class StepAction:
+    """What one step did: the sequence policy's object and the placement policy's decision for it."""
+
+    instance: ObjectInstance
+    decision: PlacementDecision
+
+
+Observer = Callable[[PackingState, StepAction, StepReward, PackingState], None]  # (state, action, reward, next)
 
 
 class Placer(Protocol):
@@ -72,7 +95,7 @@ class PolicyPlacer:
         position, quaternion = placement_pose(choice.heightmaps, choice.row, choice.col, choice.z, self.pixel_size)
         return PlacementDecision(
             position, quaternion, choice.heightmaps.orientation.index, float(choice.score),
-            float(choice.z + choice.heightmaps.height),
+            float(choice.z + choice.heightmaps.height), choice.action,
         )
 
 
@@ -97,80 +120,110 @@ def run_episode(
     plan: PackingPlan,
     on_placement: Callable[[PlannedPlacement], None] | None = None,
     deadline: float | None = None,
+    observer: Observer | None = None,
 ) -> tuple[PackingPlan, np.ndarray]:
     """Pack `case` into the (freshly reset) simulator's box, filling `plan`.
 
     Returns the plan (placements, skipped objects, metrics) and the final box
     heightmap. `deadline` is a time.monotonic() value after which no new object
-    is started.
+    is started. `observer(state, action, reward, next_state)` is called after
+    every step (a decided placement, made or not). Only ENGINE_ERRORS of a
+    placement are caught (that object is left out); any other error, such as
+    a node that stopped answering, ends the episode and propagates.
     """
     box = config.box
     box_heightmap = validate_heightmap(simulator.scan_heightmap(), box.shape, box.height)
-    remaining = list(case)
-    packed_volume = 0.0
-    while remaining:
+    state = PackingState(box_heightmap, tuple(case), 0.0, (), config.top_k, ObjectViewCache(box.pixel_size))
+    while state.remaining:
         if deadline is not None and time.monotonic() > deadline:
-            plan.skipped.extend({"object_id": o.instance_id, "reason": "time budget exhausted"} for o in remaining)
+            plan.skipped.extend({"object_id": o.instance_id, "reason": "time budget exhausted"} for o in state.remaining)
             break
         start = time.perf_counter()
-        state = PackingState(box_heightmap, tuple(remaining), packed_volume)
+        remaining = list(state.remaining)
+        ranked = sequence.rank(state)
+        if not ranked:
+            raise SequencePolicyError(
+                f"sequence policy {sequence.name!r} ranked none of the {len(remaining)} remaining objects; "
+                "rank at least one"
+            )
         chosen = None
-        for instance in sequence.rank(state):
-            decision = placer.decide(box_heightmap, instance)
+        for instance in ranked:
+            decision = placer.decide(state.box_heightmap, instance)
             if decision is not None:
                 chosen = (instance, decision)
                 break
             remaining.remove(instance)
             plan.skipped.append({"object_id": instance.instance_id, "reason": "no legal placement"})
-        if chosen is None:
-            break
+        if chosen is None:  # every ranked object was left out: rank the rest
+            state = replace(state, remaining=tuple(remaining))
+            continue
         instance, decision = chosen
         planning_time = time.perf_counter() - start
         remaining.remove(instance)
-        if over_lid(decision.top_height, box.height):
-            plan.skipped.append({"object_id": instance.instance_id, "reason": "placement over the lid"})
-            continue
-        try:
-            outcome = simulator.place(instance, decision.position, decision.quaternion)
-        except Exception as err:  # a broken object must not lose the rest of the plan
-            LOG.error("placing object %d (%s) failed: %s", instance.instance_id, instance.model.name, err)
-            plan.skipped.append({"object_id": instance.instance_id, "reason": f"simulation failed: {err}"})
-            continue
-        placed = PlannedPlacement(
-            step=len(plan.placements),
-            object_id=instance.instance_id,
-            object_name=instance.model.name,
-            mesh_path=instance.model.mesh_path,
-            scale=instance.scale,
-            position=tuple(float(v) for v in decision.position),
-            quaternion=tuple(float(v) for v in decision.quaternion),
-            orientation_index=decision.orientation_index,
-            score=decision.score,
-            stable=bool(outcome.stable),
-            inside_box=bool(outcome.inside_box),
-            settled_position=tuple(float(v) for v in outcome.settled_position),
-            settled_quaternion=tuple(float(v) for v in outcome.settled_quaternion),
-            planning_time_s=planning_time,
-        )
-        plan.placements.append(placed)
-        if outcome.inside_box:
-            packed_volume += instance.volume
-        if on_placement is not None:
-            on_placement(placed)
-        box_heightmap = validate_heightmap(simulator.scan_heightmap(), box.shape, box.height)
+        next_state = replace(state, remaining=tuple(remaining))
+        outcome = _execute(instance, decision, simulator, box.height, plan)
+        if outcome is not None:
+            placed = _planned_placement(len(plan.placements), instance, decision, outcome, planning_time)
+            plan.placements.append(placed)
+            if on_placement is not None:
+                on_placement(placed)
+            box_heightmap = validate_heightmap(simulator.scan_heightmap(), box.shape, box.height)
+            packed_volume = state.packed_volume + (instance.volume if outcome.inside_box else 0.0)
+            next_state = replace(
+                next_state, box_heightmap=box_heightmap, packed_volume=packed_volume,
+                stable_flags=state.stable_flags + (bool(outcome.stable),),
+            )
+        if observer is not None:
+            observer(state, StepAction(instance, decision), step_reward(state, next_state, config), next_state)
+        state = next_state
     placed_ids = {p.object_id for p in plan.placements if p.inside_box}
     plan.unpacked = sorted(o.instance_id for o in case if o.instance_id not in placed_ids)
-    plan.metrics = episode_metrics(plan, packed_volume, box_heightmap, config)
-    return plan, box_heightmap
+    plan.metrics = episode_metrics(plan, state.packed_volume, state.box_heightmap, config)
+    return plan, state.box_heightmap
+
+
+def _execute(
+    instance: ObjectInstance, decision: PlacementDecision, simulator: EpisodeSimulator, box_height: float,
+    plan: PackingPlan,
+) -> PlacementOutcome | None:
+    """Simulate a decided placement; None (and a skipped entry) when it is over the lid or fails in the engine."""
+    if over_lid(decision.top_height, box_height):
+        plan.skipped.append({"object_id": instance.instance_id, "reason": "placement over the lid"})
+        return None
+    try:
+        return simulator.place(instance, decision.position, decision.quaternion)
+    except ENGINE_ERRORS as err:  # a broken object must not lose the rest of the plan
+        LOG.error("placing object %d (%s) failed: %s", instance.instance_id, instance.model.name, err)
+        plan.skipped.append({"object_id": instance.instance_id, "reason": f"simulation failed: {err}"})
+        return None
+
+
+def _planned_placement(
+    step: int, instance: ObjectInstance, decision: PlacementDecision, outcome: PlacementOutcome, planning_time: float
+) -> PlannedPlacement:
+    return PlannedPlacement(
+        step=step,
+        object_id=instance.instance_id,
+        object_name=instance.model.name,
+        mesh_path=instance.model.mesh_path,
+        scale=instance.scale,
+        position=tuple(float(v) for v in decision.position),
+        quaternion=tuple(float(v) for v in decision.quaternion),
+        orientation_index=decision.orientation_index,
+        score=decision.score,
+        stable=bool(outcome.stable),
+        inside_box=bool(outcome.inside_box),
+        settled_position=tuple(float(v) for v in outcome.settled_position),
+        settled_quaternion=tuple(float(v) for v in outcome.settled_quaternion),
+        planning_time_s=planning_time,
+    )
 
 
 def episode_metrics(
     plan: PackingPlan, packed_volume: float, box_heightmap: np.ndarray, config: PackingConfig
 ) -> EpisodeMetrics:
     """C, P, S, objects packed, latency per object and J of a finished episode."""
-    c = compactness(packed_volume, box_heightmap, config.box)
-    p = pyramidality(packed_volume, box_heightmap, config.box)
-    s = stability_rate([placement.stable for placement in plan.placements])
+    terms = objective_terms(packed_volume, box_heightmap, [placement.stable for placement in plan.placements], config)
     latency = float(np.mean([x.planning_time_s for x in plan.placements])) if plan.placements else 0.0
     packed = sum(1 for x in plan.placements if x.inside_box)
-    return EpisodeMetrics(c, p, s, packed, latency, objective(c, p, s, config.objective))
+    return EpisodeMetrics(terms.compactness, terms.pyramidality, terms.stability, packed, latency, terms.objective)

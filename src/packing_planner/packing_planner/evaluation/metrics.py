@@ -2,12 +2,12 @@
 
 from __future__ import annotations
 
+from dataclasses import dataclass
 from typing import Sequence
 
 import numpy as np
 
-from packing_sim.config import ObjectiveWeights
-from packing_sim.config import BoxSpec
+from packing_sim.config import BoxSpec, ObjectiveWeights, PackingConfig
 
 
 def compactness(total_volume: float, box_heightmap: np.ndarray, box: BoxSpec) -> float:
@@ -45,3 +45,23 @@ def stability_rate(stable_flags: Sequence[bool]) -> float:
     if not flags:
         return 0.0
     return sum(bool(flag) for flag in flags) / len(flags)
+
+
+@dataclass(frozen=True)
+class ObjectiveTerms:
+    """C, P, S and J of a box state."""
+
+    compactness: float
+    pyramidality: float
+    stability: float  # share of the placements so far that stayed stable
+    objective: float  # J = alpha C + beta P + gamma S
+
+
+def objective_terms(
+    packed_volume: float, box_heightmap: np.ndarray, stable_flags: Sequence[bool], config: PackingConfig
+) -> ObjectiveTerms:
+    """C and P from the packed volume (m^3) and the box heightmap, S from the placements' flags; J of them."""
+    c = compactness(packed_volume, box_heightmap, config.box)
+    p = pyramidality(packed_volume, box_heightmap, config.box)
+    s = stability_rate(stable_flags)
+    return ObjectiveTerms(c, p, s, objective(c, p, s, config.objective))

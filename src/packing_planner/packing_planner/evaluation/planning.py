@@ -37,9 +37,14 @@ def plan_case(
     simulator: PackingSimulator | None = None,
     on_placement: Callable[[PlannedPlacement], None] | None = None,
     deadline: float | None = None,
+    sequence_checkpoint: str | Path | None = None,
+    placement_checkpoint: str | Path | None = None,
 ) -> PlanResult:
-    """Plan one case in-process; the simulator stays open for pictures (close it)."""
-    sequence, policy = make_method(method, config, seed=seed)
+    """Plan one case in-process; the simulator stays open for pictures (close it).
+
+    The checkpoints are those of a learned sequence / placement policy (a heuristic takes none).
+    """
+    sequence, policy = make_method(method, config, seed, sequence_checkpoint, placement_checkpoint)
     heightmaps, heightmap_time = case_heightmaps(case, config)
     simulator = simulator or PackingSimulator(config.box, config.sim)
     simulator.reset()

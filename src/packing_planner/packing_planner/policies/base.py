@@ -1,4 +1,4 @@
-"""The two policy interfaces every packing method is built from.
+"""The two policy interfaces every packing method is built from, and the action a placement keeps.
 
 A sequence policy ranks the unpacked objects; the episode tries them in that
 order and packs the first one the placement policy finds a legal placement for.
@@ -14,15 +14,34 @@ import numpy as np
 from packing_sim.object_model import ObjectInstance
 
 from packing_planner.geometry.object_heightmaps import OrientedHeightmaps
+from packing_planner.policies.state import PackingState
+
+
+class SequencePolicyError(RuntimeError):
+    """A sequence policy broke its contract (ranked none of the remaining objects)."""
 
 
 @dataclass(frozen=True)
-class PackingState:
-    """What a sequence policy sees before choosing the next object."""
+class PlacementCandidates:
+    """The (orientation, position) candidates a placement was chosen from, best first (parallel arrays)."""
 
-    box_heightmap: np.ndarray  # box.shape, metres
-    remaining: Sequence[ObjectInstance]  # unpacked objects that may still fit
-    packed_volume: float  # m^3 of the objects already in the box
+    orientation_index: np.ndarray  # int, index into the configured orientation set
+    row: np.ndarray  # int, footprint centre pixel at box resolution (rows = x)
+    col: np.ndarray  # int, footprint centre pixel at box resolution (columns = y)
+    score: np.ndarray  # float, the policy's score of each candidate (higher is better)
+
+    def __len__(self) -> int:
+        return int(self.score.size)
+
+
+@dataclass(frozen=True)
+class PlacementAction:
+    """A placement policy's action in heightmap terms: what a replay buffer stores."""
+
+    orientation_index: int  # index into the configured orientation set
+    row: int  # footprint centre pixel (rows = x)
+    col: int  # footprint centre pixel (columns = y)
+    candidates: PlacementCandidates | None = None  # what it was chosen from; None: no ranked set (random, PackIt)
 
 
 @dataclass(frozen=True)
@@ -34,10 +53,19 @@ class PlacementChoice:
     col: int  # footprint centre pixel (columns = y)
     z: float  # height of the object's lowest point above the box floor (m)
     score: float  # the policy's own score of this choice (higher is better)
+    candidates: PlacementCandidates | None = None  # the ranked set it came from, when the policy has one
+
+    @property
+    def action(self) -> PlacementAction:
+        return PlacementAction(self.heightmaps.orientation.index, int(self.row), int(self.col), self.candidates)
 
 
 class SequencePolicy(Protocol):
-    """Ranks the remaining objects, most preferred first."""
+    """Ranks objects of state.remaining (at least one), most preferred first.
+
+    A heuristic ranks every remaining object; a learned manager may rank only
+    state.candidates (the top-K by bounding-box volume, with their views).
+    """
 
     name: str
 

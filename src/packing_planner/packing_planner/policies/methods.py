@@ -1,11 +1,19 @@
-"""Packing methods: a sequence policy combined with a placement policy.
+"""Packing methods: a sequence policy combined with a placement policy, and the policy registry.
 
 Named methods follow the paper's baselines; any other pair can be asked for as
 "SEQUENCE+PLACEMENT", e.g. "volume+stable-hm" or "random+hm".
+
+Every policy is registered in SEQUENCES or PLACEMENTS as a PolicyKind. A
+learned policy registers a `load` that reads its checkpoint (and imports its
+framework inside that function, so the engine and the heuristics never import
+it); a PolicyFactory calls it once, on first use, and builds a fresh policy
+per episode from the loaded model.
 """
 from __future__ import annotations
 
-from typing import Callable
+from dataclasses import dataclass
+from pathlib import Path
+from typing import Any, Callable, Generic, Mapping, TypeVar
 
 from packing_sim.config import PackingConfig
 from packing_planner.policies.base import PlacementPolicy, SequencePolicy
@@ -18,23 +26,37 @@ from packing_planner.policies.placement import (
 )
 from packing_planner.policies.sequence import BoundingBoxSequence, RandomSequence, VolumeSequence
 
+P = TypeVar("P")  # a SequencePolicy or a PlacementPolicy
+
 
 class UnknownMethodError(ValueError):
     """The method name names no known sequence/placement policy pair."""
 
 
-SEQUENCES: dict[str, Callable[[PackingConfig, int], SequencePolicy]] = {
-    "random": lambda config, seed: RandomSequence(seed),
-    "bbox": lambda config, seed: BoundingBoxSequence(),
-    "volume": lambda config, seed: VolumeSequence(),
+class CheckpointError(ValueError):
+    """A checkpoint given to a heuristic, missing for a learned policy, or not found."""
+
+
+@dataclass(frozen=True)
+class PolicyKind(Generic[P]):
+    """A registered policy: build(config, seed, model) makes one per episode; a learned one has load."""
+
+    build: Callable[[PackingConfig, int, Any], P]  # model: what load returned, None for a heuristic
+    load: Callable[[Path], Any] | None = None  # reads a checkpoint file; None: a heuristic (takes none)
+
+
+SEQUENCES: dict[str, PolicyKind[SequencePolicy]] = {
+    "random": PolicyKind(lambda config, seed, model: RandomSequence(seed)),
+    "bbox": PolicyKind(lambda config, seed, model: BoundingBoxSequence()),
+    "volume": PolicyKind(lambda config, seed, model: VolumeSequence()),
 }
 
-PLACEMENTS: dict[str, Callable[[PackingConfig, int], PlacementPolicy]] = {
-    "random": lambda config, seed: RandomPlacement(config.box, seed + 1),
-    "random-legal": lambda config, seed: RandomLegalPlacement(config.box, seed + 1),
-    "hm": lambda config, seed: HeightmapMinimization(config.box, config.heuristics),
-    "stable-hm": lambda config, seed: StableHeightmapMinimization(config.box, config.heuristics),
-    "packit": lambda config, seed: PackItPlacement(config.box),
+PLACEMENTS: dict[str, PolicyKind[PlacementPolicy]] = {
+    "random": PolicyKind(lambda config, seed, model: RandomPlacement(config.box, seed + 1)),
+    "random-legal": PolicyKind(lambda config, seed, model: RandomLegalPlacement(config.box, seed + 1)),
+    "hm": PolicyKind(lambda config, seed, model: HeightmapMinimization(config.box, config.heuristics)),
+    "stable-hm": PolicyKind(lambda config, seed, model: StableHeightmapMinimization(config.box, config.heuristics)),
+    "packit": PolicyKind(lambda config, seed, model: PackItPlacement(config.box)),
 }
 
 BEST_HEURISTIC = "stable-hm"  # the demo's and the nodes' default method (highest J in the benchmark)
@@ -45,6 +67,66 @@ METHODS: dict[str, tuple[str, str]] = {
     "packit": ("volume", "packit"),
     "stable-hm": ("bbox", "stable-hm"),
 }
+
+
+class PolicyFactory(Generic[P]):
+    """Builds one registered policy per episode; a learned one's checkpoint is read once, on first use."""
+
+    def __init__(self, role: str, name: str, kind: PolicyKind[P], checkpoint: str | Path | None = None) -> None:
+        if kind.load is None and checkpoint:
+            raise CheckpointError(
+                f"{role} policy {name!r} is a heuristic and takes no checkpoint (got {str(checkpoint)!r}); "
+                f"leave the checkpoint empty or choose a learned {role} policy"
+            )
+        if kind.load is not None and not checkpoint:
+            raise CheckpointError(f"{role} policy {name!r} is learned: give the checkpoint file to load it from")
+        self.role, self.name, self.kind = role, name, kind
+        self.checkpoint = Path(checkpoint) if checkpoint else None
+        self._model: Any = None
+        self._loaded = kind.load is None
+
+    def load(self) -> None:
+        """Read the checkpoint now (a node does so at start); later calls do nothing."""
+        if self._loaded:
+            return
+        if not self.checkpoint.is_file():
+            raise CheckpointError(f"{self.role} policy {self.name!r}: checkpoint {self.checkpoint} not found")
+        self._model = self.kind.load(self.checkpoint)
+        self._loaded = True
+
+    def __call__(self, config: PackingConfig, seed: int) -> P:
+        """A fresh policy for one episode (seeded), sharing the loaded model."""
+        self.load()
+        return self.kind.build(config, seed, self._model)
+
+
+def policy_factory(
+    role: str, table: Mapping[str, PolicyKind[P]], name: str, checkpoint: str | Path | None = None
+) -> PolicyFactory[P]:
+    """The factory of a registered policy; role is "sequence" or "placement" (for messages)."""
+    if name not in table:
+        raise UnknownMethodError(f"unknown {role} policy {name!r}; use one of {', '.join(table)}")
+    return PolicyFactory(role, name, table[name], checkpoint)
+
+
+class NodePolicies(Generic[P]):
+    """The policies a node serves: its configured one, checkpoint read at start, and others on request."""
+
+    def __init__(
+        self, role: str, table: Mapping[str, PolicyKind[P]], default: str, checkpoint: str | Path | None
+    ) -> None:
+        self.role, self.table, self.default = role, table, default
+        self._factories = {default: policy_factory(role, table, default, checkpoint)}
+        self._factories[default].load()
+
+    def factory(self, name: str) -> PolicyFactory[P]:
+        """The factory of `name`; a learned policy other than the configured one has no checkpoint here."""
+        if name not in self._factories:
+            try:
+                self._factories[name] = policy_factory(self.role, self.table, name)
+            except CheckpointError as err:
+                raise CheckpointError(f"{err}; this node loads a checkpoint only for {self.default!r}") from err
+        return self._factories[name]
 
 
 def method_parts(name: str) -> tuple[str, str]:
@@ -61,7 +143,24 @@ def method_parts(name: str) -> tuple[str, str]:
     )
 
 
-def make_method(name: str, config: PackingConfig, seed: int = 0) -> tuple[SequencePolicy, PlacementPolicy]:
-    """Build the (sequence, placement) policies of a method, seeded for reproducibility."""
+def method_factories(
+    name: str, sequence_checkpoint: str | Path | None = None, placement_checkpoint: str | Path | None = None
+) -> tuple[PolicyFactory[SequencePolicy], PolicyFactory[PlacementPolicy]]:
+    """The two factories of a method; checks names and checkpoints, reads nothing yet."""
     sequence, placement = method_parts(name)
-    return SEQUENCES[sequence](config, seed), PLACEMENTS[placement](config, seed)
+    return (
+        policy_factory("sequence", SEQUENCES, sequence, sequence_checkpoint),
+        policy_factory("placement", PLACEMENTS, placement, placement_checkpoint),
+    )
+
+
+def make_method(
+    name: str,
+    config: PackingConfig,
+    seed: int = 0,
+    sequence_checkpoint: str | Path | None = None,
+    placement_checkpoint: str | Path | None = None,
+) -> tuple[SequencePolicy, PlacementPolicy]:
+    """Build the (sequence, placement) policies of a method, seeded for reproducibility."""
+    sequence, placement = method_factories(name, sequence_checkpoint, placement_checkpoint)
+    return sequence(config, seed), placement(config, seed)

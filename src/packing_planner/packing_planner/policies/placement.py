@@ -1,17 +1,23 @@
 """Heuristic placement policies: random, random legal, HM, PackIt's heuristic and Stable HM."""
 from __future__ import annotations
 
+from dataclasses import replace
 from typing import Sequence
 
 import numpy as np
 
-from packing_sim.config import BoxSpec
-
-from packing_sim.config import HeuristicConfig
+from packing_sim.config import BoxSpec, HeuristicConfig
 from packing_planner.geometry.landing import footprint_corner
 from packing_planner.geometry.object_heightmaps import OrientedHeightmaps
-from packing_planner.policies.base import PlacementChoice
-from packing_planner.policies.placement_search import all_landing_maps, hm_candidates, landing_maps, local_landing_height, refine_coarse
+from packing_planner.policies.base import PlacementCandidates, PlacementChoice
+from packing_planner.policies.placement_search import (
+    all_landing_maps,
+    full_resolution_candidates,
+    hm_candidates,
+    landing_maps,
+    local_landing_height,
+    refine_coarse,
+)
 from packing_planner.policies.static_stability import is_statically_stable
 
 
@@ -87,7 +93,8 @@ class HeightmapMinimization:
 
     Searches all orientations and positions at its own resolution
     (`heuristics.hm_resolution`, conservative pooling), then places at full
-    resolution with the exact landing height.
+    resolution with the exact landing height. The choice keeps the whole
+    ranking as its candidates (centre pixels at box resolution).
     """
 
     name = "hm"
@@ -103,7 +110,8 @@ class HeightmapMinimization:
         candidates, pooled = self._candidates(box_heightmap, heightmaps)
         if candidates.score.size == 0:
             return None
-        return self._refine(box_heightmap, heightmaps, pooled, candidates, 0)
+        ranked = full_resolution_candidates(candidates, heightmaps, pooled, self._factor)
+        return replace(self._refine(box_heightmap, heightmaps, pooled, candidates, 0), candidates=ranked)
 
     def _candidates(self, box_heightmap, heightmaps):
         return hm_candidates(
@@ -134,7 +142,9 @@ class StableHeightmapMinimization(HeightmapMinimization):
     Walks the HM ranking (at most `heuristics.stable_max_candidates`) and takes
     the first placement whose centre of mass lies over its support polygon and
     stays there for tilts up to `heuristics.stable_min_tilt`; when
-    none of them is stable it falls back to plain HM's choice.
+    none of them is stable it falls back to plain HM's choice. The choice
+    keeps the walked candidates (exact centre pixels, HM's scores) as its
+    candidates.
     """
 
     name = "stable-hm"
@@ -146,8 +156,10 @@ class StableHeightmapMinimization(HeightmapMinimization):
         if candidates.score.size == 0:
             return None
         h = self._heuristics
+        walked = []
         for k in range(min(h.stable_max_candidates, candidates.score.size)):
             choice = self._refine(box_heightmap, heightmaps, pooled, candidates, k)
+            walked.append(choice)
             corner = footprint_corner(choice.row, choice.col, choice.heightmaps.bottom.shape)
             if is_statically_stable(
                 box_heightmap,
@@ -159,8 +171,18 @@ class StableHeightmapMinimization(HeightmapMinimization):
                 h.stable_min_support,
                 h.stable_min_tilt,
             ):
-                return choice
-        return self._refine(box_heightmap, heightmaps, pooled, candidates, 0)
+                return replace(choice, candidates=_walked_candidates(walked))
+        fallback = self._refine(box_heightmap, heightmaps, pooled, candidates, 0)
+        return replace(fallback, candidates=_walked_candidates(walked))
+
+
+def _walked_candidates(walked: list[PlacementChoice]) -> PlacementCandidates:
+    return PlacementCandidates(
+        np.array([c.heightmaps.orientation.index for c in walked], dtype=np.int64),
+        np.array([c.row for c in walked], dtype=np.int64),
+        np.array([c.col for c in walked], dtype=np.int64),
+        np.array([c.score for c in walked], dtype=np.float64),
+    )
 
 
 class PackItPlacement:

@@ -17,6 +17,7 @@ import numpy as np
 from packing_planner.geometry.box_heightmap import downsample_max
 from packing_planner.geometry.landing import landing_height_map, landing_height_maps, legal_mask
 from packing_planner.geometry.object_heightmaps import OrientedHeightmaps
+from packing_planner.policies.base import PlacementCandidates
 
 
 @dataclass(frozen=True)
@@ -128,6 +129,25 @@ def hm_candidates(
     orientation, row, col, z, score = (np.concatenate(x) for x in zip(*parts))
     order = np.lexsort((col, row, orientation, score))
     return CoarseCandidates(orientation[order], row[order], col[order], z[order], score[order]), pooled
+
+
+def full_resolution_candidates(
+    candidates: CoarseCandidates,
+    heightmaps: Sequence[OrientedHeightmaps],
+    pooled: Sequence[OrientedHeightmaps],
+    factor: int,
+) -> PlacementCandidates:
+    """HM's ranked coarse candidates at box resolution (centre pixels as refine_coarse gives them).
+
+    Scores are negated (higher is better), as in the PlacementChoice HM makes.
+    """
+    coarse_half = np.array([p.bottom.shape for p in pooled], dtype=np.int64).reshape(-1, 2) // 2
+    full_half = np.array([o.bottom.shape for o in heightmaps], dtype=np.int64).reshape(-1, 2) // 2
+    index = candidates.orientation.astype(np.int64)
+    row = (candidates.row - coarse_half[index, 0]) * factor + full_half[index, 0]
+    col = (candidates.col - coarse_half[index, 1]) * factor + full_half[index, 1]
+    orientation_index = np.array([o.orientation.index for o in heightmaps], dtype=np.int64).reshape(-1)[index]
+    return PlacementCandidates(orientation_index, row, col, -candidates.score)
 
 
 def refine_coarse(

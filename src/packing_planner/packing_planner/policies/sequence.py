@@ -5,7 +5,7 @@ import numpy as np
 
 from packing_sim.object_model import ObjectInstance
 
-from packing_planner.policies.base import PackingState
+from packing_planner.policies.state import PackingState, top_k_by_bbox
 
 
 class RandomSequence:
@@ -27,7 +27,7 @@ class BoundingBoxSequence:
     name = "bbox"
 
     def rank(self, state: PackingState) -> list[ObjectInstance]:
-        return sorted(state.remaining, key=lambda obj: (-obj.bbox_volume, obj.instance_id))
+        return top_k_by_bbox(state.remaining, None)
 
 
 class VolumeSequence:

@@ -13,9 +13,10 @@ Topics
   /packing/markers             visualization_msgs/MarkerArray, box and packed objects (transient local)
 Parameters
   config_file and every PackingConfig field (see packing_sim.ros_config); sequence_policy
-  (bbox | volume | random); method (used when a request names none); call_timeout (s, per
-  placement or physics call); reset_timeout (s, scene reset: preprocesses meshes on a cold
-  cache); manager_checkpoint (learned manager weights; unused until the learned policy exists).
+  (bbox | volume | random, or a learned one); method (used when a request names none);
+  call_timeout (s, per placement or physics call); reset_timeout (s, scene reset: preprocesses
+  meshes on a cold cache); manager_checkpoint (the checkpoint of a learned sequence_policy, read
+  once at start; empty for a heuristic).
 Poses are box-frame poses (origin at the inner bottom corner, z up) of each object's
 canonical origin.
 """
@@ -24,7 +25,6 @@ from __future__ import annotations
 import math
 import threading
 import time
-import traceback
 import uuid
 from typing import Callable, Sequence
 
@@ -47,16 +47,31 @@ from packing_msgs_py import (
 )
 from packing_msgs_py.plan import PackingPlan, PlannedPlacement
 from packing_sim.case_spec import CaseSpec, CaseSpecError, case_spec_from_request, check_case_spec
-from packing_sim.node_runner import failed_response, run_node
+from packing_sim.node_runner import failed_response, run_node, service_callback
 from packing_sim.config import BoxSpec, ConfigError, PackingConfig
 from packing_sim.object_model import ObjectInstance
 from packing_sim.ros_config import declare_config_parameters, declare_node_parameter
 
-from packing_planner.geometry.box_heightmap import HeightmapError, validate_heightmap
 from packing_planner.evaluation.episode import run_episode
-from packing_planner.policies.methods import BEST_HEURISTIC, SEQUENCES, UnknownMethodError, method_parts
-from packing_planner.policies.base import PackingState, SequencePolicy
-from packing_planner.ros.remote import RemoteCallError, RemotePlacer, RemoteRequestError, RemoteSimulator, ServiceCaller, catalog_instance
+from packing_planner.geometry.box_heightmap import HeightmapError, validate_heightmap
+from packing_planner.policies.base import SequencePolicy
+from packing_planner.policies.methods import (
+    BEST_HEURISTIC,
+    SEQUENCES,
+    CheckpointError,
+    NodePolicies,
+    UnknownMethodError,
+    method_parts,
+)
+from packing_planner.policies.state import ObjectViewCache, PackingState, top_k_by_bbox
+from packing_planner.ros.remote import (
+    RemoteCallError,
+    RemotePlacer,
+    RemoteRequestError,
+    RemoteSimulator,
+    ServiceCaller,
+    catalog_instance,
+)
 
 BOX_FRAME = "box"
 
@@ -71,6 +86,9 @@ SEQUENCE_SCORES: dict[str, Callable[[ObjectInstance], float]] = {
 
 class PlanRequestError(ValueError):
     """A PlanPacking or SelectObject request is malformed; the text says what to fix."""
+
+
+PLAN_ERRORS = (PlanRequestError, RemoteCallError, RemoteRequestError, MessageValidationError, HeightmapError)
 
 
 def checked_plan_request(request: PlanPacking.Request, default_method: str) -> tuple[str, CaseSpec]:
@@ -97,12 +115,14 @@ def set_name_of(spec: CaseSpec) -> str:
 
 def select_object(
     policy: SequencePolicy, policy_name: str, box_heightmap: np.ndarray, candidates: Sequence[ObjectInstance],
-    top_k: int,
+    config: PackingConfig,
 ) -> tuple[ObjectInstance, float]:
-    """The policy's first choice among the top_k largest bounding boxes, and its score (m^3 or 0)."""
-    largest = sorted(candidates, key=lambda c: (-c.bbox_volume, c.instance_id))[: max(1, top_k)]
-    chosen = policy.rank(PackingState(box_heightmap, tuple(largest), 0.0))[0]
-    return chosen, float(SEQUENCE_SCORES[policy_name](chosen))
+    """The policy's first choice among the episode's top-K candidates, and its score (m^3; 0 if it has none)."""
+    largest = top_k_by_bbox(candidates, config.top_k)
+    state = PackingState(box_heightmap, tuple(largest), 0.0, (), config.top_k, ObjectViewCache(config.box.pixel_size))
+    chosen = policy.rank(state)[0]
+    score = SEQUENCE_SCORES.get(policy_name)
+    return chosen, float(score(chosen)) if score else 0.0
 
 
 def plan_markers(placements: Sequence[PlannedPlacement], box: BoxSpec, stamp) -> MarkerArray:
@@ -145,17 +165,16 @@ class ManagerNode(Node):
         self.sequence_name = declare_node_parameter(
             self, "sequence_policy", "bbox", f"select_object's sequence policy: {', '.join(SEQUENCES)}"
         )
-        if self.sequence_name not in SEQUENCES:
-            raise PlanRequestError(f"unknown sequence_policy {self.sequence_name!r}; use one of {', '.join(SEQUENCES)}")
-        self.sequence_policy = SEQUENCES[self.sequence_name](self.config, 0)
+        checkpoint = declare_node_parameter(
+            self, "manager_checkpoint", "", "checkpoint of a learned sequence_policy (read once at start)"
+        )
+        self.sequences = NodePolicies("sequence", SEQUENCES, self.sequence_name, checkpoint)
+        self.sequence_policy = self.sequences.factory(self.sequence_name)(self.config, 0)
         self.default_method = declare_node_parameter(self, "method", BEST_HEURISTIC, "method when a request names none")
         call_timeout = float(declare_node_parameter(self, "call_timeout", 30.0, "s, per placement or physics call"))
         reset_timeout = float(declare_node_parameter(
             self, "reset_timeout", 300.0, "s, per scene reset (preprocesses meshes on a cold cache)"
         ))
-        declare_node_parameter(
-            self, "manager_checkpoint", "", "learned manager weights; unused until the learned policy exists"
-        )
         group = ReentrantCallbackGroup()
         self.reset_caller = ServiceCaller(self, ResetScene, "/packing/reset_scene", "sim_node", reset_timeout, group)
         self.apply_caller = ServiceCaller(
@@ -172,31 +191,25 @@ class ManagerNode(Node):
         self.create_service(SelectObject, "/packing/select_object", self.on_select_object, callback_group=group)
         self.get_logger().info("ready: /plan_packing, /packing/select_object")
 
+    @service_callback("select_object", (MessageValidationError, HeightmapError, PlanRequestError))
     def on_select_object(self, request: SelectObject.Request, response: SelectObject.Response) -> SelectObject.Response:
         box = self.config.box
-        try:
-            heightmap = image_to_heightmap(request.box_heightmap, box.shape)
-            box_heightmap = validate_heightmap(heightmap, box.shape, box.height)
-            candidates = [catalog_instance(views) for views in request.candidates]
-            if not candidates:
-                raise PlanRequestError("no candidates: send the objects still waiting to be packed")
-            ids = [c.instance_id for c in candidates]
-            if len(set(ids)) != len(ids):
-                raise PlanRequestError(f"candidate object ids must be unique, got {ids}")
-            chosen, score = select_object(
-                self.sequence_policy, self.sequence_name, box_heightmap, candidates, self.config.top_k
-            )
-        except (MessageValidationError, HeightmapError, PlanRequestError) as err:
-            return failed_response(self, response, f"select_object: {err}")
-        except Exception as err:  # noqa: BLE001 - a service must answer, never die
-            self.get_logger().error(traceback.format_exc())
-            return failed_response(self, response, f"select_object: internal error ({type(err).__name__}: {err})")
+        heightmap = image_to_heightmap(request.box_heightmap, box.shape)
+        box_heightmap = validate_heightmap(heightmap, box.shape, box.height)
+        candidates = [catalog_instance(views) for views in request.candidates]
+        if not candidates:
+            raise PlanRequestError("no candidates: send the objects still waiting to be packed")
+        ids = [c.instance_id for c in candidates]
+        if len(set(ids)) != len(ids):
+            raise PlanRequestError(f"candidate object ids must be unique, got {ids}")
+        chosen, score = select_object(self.sequence_policy, self.sequence_name, box_heightmap, candidates, self.config)
         response.success = True
         response.object_id = chosen.instance_id
         response.score = score
         response.message = f"{self.sequence_name}: object {chosen.instance_id} ({chosen.model.name})"
         return response
 
+    @service_callback("plan_packing", PLAN_ERRORS)
     def on_plan_packing(self, request: PlanPacking.Request, response: PlanPacking.Response) -> PlanPacking.Response:
         if not self.planning.acquire(blocking=False):
             return failed_response(self, response, "plan_packing: busy with another plan; call again when it is answered")
@@ -207,11 +220,6 @@ class ManagerNode(Node):
             method, spec = checked_plan_request(request, self.default_method)
             plan = self.plan(method, spec, request)
             plan_to_response(plan, response)
-        except (PlanRequestError, RemoteCallError, RemoteRequestError, MessageValidationError, HeightmapError) as err:
-            return failed_response(self, response, f"plan_packing: {err}")
-        except Exception as err:  # noqa: BLE001 - a service must answer, never die
-            self.get_logger().error(traceback.format_exc())
-            return failed_response(self, response, f"plan_packing: internal error ({type(err).__name__}: {err})")
         finally:
             self.planning.release()
         stamp = self.get_clock().now().to_msg()
@@ -232,9 +240,12 @@ class ManagerNode(Node):
         objects = {views.object_id: views for views in scene.catalog.objects}
         case = [catalog_instance(views) for views in scene.catalog.objects]
         sequence_name, placement_name = method_parts(method)
-        sequence = SEQUENCES[sequence_name](self.config, spec.seed)
+        try:
+            sequence = self.sequences.factory(sequence_name)(self.config, spec.seed)
+        except CheckpointError as err:
+            raise PlanRequestError(str(err)) from err
         simulator = RemoteSimulator(self.apply_caller, image_to_heightmap(scene.box_heightmap), objects)
-        placer = RemotePlacer(self.worker_caller, objects, placement_name, spec.seed, uuid.uuid4().hex, simulator)
+        placer = RemotePlacer(self.worker_caller, objects, placement_name, spec.seed, uuid.uuid4().hex)
         plan = PackingPlan(method=method, set_name=set_name_of(spec), seed=spec.seed, items=len(case))
         deadline = time.monotonic() + request.time_budget if request.time_budget > 0 else None
         plan, _ = run_episode(
@@ -242,14 +253,15 @@ class ManagerNode(Node):
             on_placement=lambda placed: self.placement_publisher.publish(placement_to_msg(placed)),
             deadline=deadline,
         )
-        simulator.raise_if_broken()
         return plan
 
 
 
 def main(args: list[str] | None = None) -> None:
     """Run manager_node until SIGINT/SIGTERM."""
-    run_node("manager_node", ManagerNode, (ConfigError, PlanRequestError), args, threads=EXECUTOR_THREADS)
+    run_node(
+        "manager_node", ManagerNode, (ConfigError, UnknownMethodError, CheckpointError), args, threads=EXECUTOR_THREADS
+    )
 
 
 if __name__ == "__main__":

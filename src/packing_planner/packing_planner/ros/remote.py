@@ -3,8 +3,10 @@
 The manager runs the same `run_episode` loop as `packing plan`, with placement
 decided by worker_node (/packing/plan_placement) and physics done by sim_node
 (/packing/apply_placement). Every call has a timeout; a node that does not
-answer raises RemoteCallError naming it, and after a failed physics call every
-later decision fails fast, so the episode ends instead of waiting on a dead node.
+answer raises RemoteCallError naming it, which run_episode lets through, so the
+episode ends instead of waiting on a dead node. sim_node refusing one placement
+(RemoteSimulationError) only leaves that object out, as a failed simulation does
+in-process.
 Poses are box-frame poses (origin at the inner bottom corner, z up) of an
 object's canonical origin; heightmaps are float32 metres.
 """
@@ -22,7 +24,7 @@ from packing_msgs.srv import ApplyPlacement, PlanPlacement
 from packing_msgs_py import MessageValidationError, heightmap_to_image, image_to_heightmap, msg_to_pose, pose_to_msg
 from packing_sim.object_model import ObjectInstance, ObjectModel
 from packing_sim.pose_math import rotation_angle_between
-from packing_sim.simulator import PlacementOutcome
+from packing_sim.simulator import PlacementOutcome, SimulationError
 
 from packing_planner.evaluation.episode import PlacementDecision
 
@@ -33,6 +35,10 @@ class RemoteCallError(RuntimeError):
 
 class RemoteRequestError(RuntimeError):
     """A node answered a service call with success=false; the text is its message."""
+
+
+class RemoteSimulationError(SimulationError):
+    """sim_node answered one placement with success=false; the episode leaves that object out."""
 
 
 class ServiceCaller:
@@ -129,16 +135,15 @@ class RemotePlacer:
     """Placer: asks worker_node for each decision, sending the object's catalog entry."""
 
     def __init__(self, worker: ServiceCaller, objects: dict[int, ObjectViews], placement_policy: str, seed: int,
-                 episode_id: str, link: RemoteSimulator) -> None:
+                 episode_id: str) -> None:
         self.worker = worker
         self.objects = objects
         self.placement_policy = placement_policy
         self.seed = seed
         self.episode_id = episode_id
-        self.link = link
 
     def decide(self, box_heightmap: np.ndarray, instance: ObjectInstance) -> PlacementDecision | None:
-        self.link.raise_if_broken()
+        """The worker's decision (its action is None: the message carries the pose and orientation only)."""
         request = PlanPlacement.Request()
         request.box_heightmap = heightmap_to_image(box_heightmap)
         request.object = without_views(self.objects[instance.instance_id])
@@ -164,23 +169,17 @@ class RemoteSimulator:
         self.sim = sim
         self.objects = objects
         self._box_heightmap = box_heightmap
-        self.failure: RemoteCallError | None = None
 
     def place(self, instance: ObjectInstance, position: np.ndarray, quaternion) -> PlacementOutcome:
-        self.raise_if_broken()
         catalog_entry = self.objects[instance.instance_id]
         request = ApplyPlacement.Request()
         request.placement = Placement(
             object_id=instance.instance_id, object_name=catalog_entry.name, mesh_path=catalog_entry.mesh_path,
             scale=catalog_entry.scale, pose=pose_to_msg(position, quaternion),
         )
-        try:
-            response = self.sim.call(request)
-        except RemoteCallError as err:
-            self.failure = err
-            raise
+        response = self.sim.call(request)
         if not response.success:
-            raise RemoteRequestError(f"sim_node: {response.message}")
+            raise RemoteSimulationError(f"sim_node: {response.message}")
         self._box_heightmap = image_to_heightmap(response.box_heightmap)
         settled_position, settled_quaternion = msg_to_pose(response.result.settled_pose)
         planned_position, planned_quaternion = msg_to_pose(request.placement.pose)
@@ -196,8 +195,3 @@ class RemoteSimulator:
 
     def scan_heightmap(self) -> np.ndarray:
         return self._box_heightmap
-
-    def raise_if_broken(self) -> None:
-        """Re-raise the error of a failed sim_node call: the scene is unknown from then on."""
-        if self.failure is not None:
-            raise self.failure

@@ -7,14 +7,14 @@ Service
                            corner of the box, z up), or found=false when it fits nowhere
 Parameters
   config_file and every PackingConfig field (see packing_sim.ros_config);
-  placement_policy (hm | stable-hm | packit | random | random-legal): used when a request names none;
-  heightmap_cache_size: objects whose per-orientation heightmaps are kept (LRU);
-  worker_checkpoint: learned worker weights; unused until the learned policy exists.
+  placement_policy (hm | stable-hm | packit | random | random-legal, or a learned one): used when a
+  request names none; heightmap_cache_size: objects whose per-orientation heightmaps are kept (LRU);
+  worker_checkpoint: the checkpoint of a learned placement_policy, read once at start (empty for a
+  heuristic).
 """
 from __future__ import annotations
 
 import time
-import traceback
 from collections import OrderedDict
 
 import numpy as np
@@ -23,18 +23,18 @@ from packing_msgs.srv import PlanPlacement
 from rclpy.node import Node
 
 from packing_msgs_py import MessageValidationError, image_to_heightmap, pose_to_msg
-from packing_sim.node_runner import failed_response, run_node
+from packing_sim.node_runner import run_node, service_callback
 from packing_sim.config import ConfigError, PackingConfig
 from packing_sim.object_model import ObjectInstance
 from packing_sim.object_views import ObjectHeightmapError
 from packing_sim.ros_config import declare_config_parameters, declare_node_parameter
 
-from packing_planner.geometry.box_heightmap import HeightmapError, validate_heightmap
 from packing_planner.evaluation.episode import PlacementDecision, PolicyPlacer
-from packing_planner.policies.methods import PLACEMENTS
+from packing_planner.geometry.box_heightmap import HeightmapError, validate_heightmap
 from packing_planner.geometry.object_heightmaps import OrientedHeightmaps, oriented_heightmaps
 from packing_planner.geometry.orientations import orientation_set
 from packing_planner.policies.base import PlacementPolicy
+from packing_planner.policies.methods import PLACEMENTS, CheckpointError, NodePolicies, UnknownMethodError
 from packing_planner.ros.remote import catalog_instance
 
 EPISODE_POLICIES = 16  # (episode, policy, seed) instances kept, so random draws continue per episode
@@ -45,11 +45,17 @@ class PlacementRequestError(ValueError):
 
 
 class PlacementWorker:
-    """The ROS-free work of worker_node: cached object heightmaps and policy instances."""
+    """The ROS-free work of worker_node: cached object heightmaps and policy instances.
 
-    def __init__(self, config: PackingConfig, default_policy: str, cache_size: int = 200) -> None:
+    The default policy's checkpoint (a learned one's) is read here, once; every
+    episode's policy instance shares the loaded model.
+    """
+
+    def __init__(
+        self, config: PackingConfig, default_policy: str, cache_size: int = 200, checkpoint: str | None = None
+    ) -> None:
         self.config = config
-        self.default_policy = _known_policy(default_policy)
+        self.policies = NodePolicies("placement", PLACEMENTS, default_policy, checkpoint)
         self.cache_size = max(1, cache_size)
         self._orientations = orientation_set(config.orientations)
         self._heightmaps: OrderedDict[tuple[str, float], list[OrientedHeightmaps]] = OrderedDict()
@@ -63,7 +69,7 @@ class PlacementWorker:
 
         center_of_mass: of the scaled instance, canonical frame, as the catalog gives it.
         """
-        policy = self.policy(policy_name or self.default_policy, seed, episode_id)
+        policy = self.policy(policy_name or self.policies.default, seed, episode_id)
         maps = {instance.instance_id: self.heightmaps(instance, center_of_mass)}
         return PolicyPlacer(policy, maps, self.config.box.pixel_size).decide(box_heightmap, instance)
 
@@ -97,20 +103,18 @@ class PlacementWorker:
 
     def policy(self, name: str, seed: int, episode_id: str) -> PlacementPolicy:
         """The policy instance of (episode_id, name, seed); episode_id "" is the long-lived one."""
-        key = (episode_id, _known_policy(name), seed)
+        try:
+            factory = self.policies.factory(name)
+        except (UnknownMethodError, CheckpointError) as err:
+            raise PlacementRequestError(str(err)) from err
+        key = (episode_id, name, seed)
         if key in self._policies:
             self._policies.move_to_end(key)
         else:
-            self._policies[key] = PLACEMENTS[name](self.config, seed)
+            self._policies[key] = factory(self.config, seed)
             if len(self._policies) > EPISODE_POLICIES:
                 self._policies.popitem(last=False)
         return self._policies[key]
-
-
-def _known_policy(name: str) -> str:
-    if name not in PLACEMENTS:
-        raise PlacementRequestError(f"unknown placement policy {name!r}; use one of {', '.join(PLACEMENTS)}")
-    return name
 
 
 class WorkerNode(Node):
@@ -125,30 +129,25 @@ class WorkerNode(Node):
         cache_size = declare_node_parameter(
             self, "heightmap_cache_size", 200, "objects whose per-orientation heightmaps are cached (LRU)"
         )
-        declare_node_parameter(
-            self, "worker_checkpoint", "", "learned worker weights; unused until the learned policy exists"
+        checkpoint = declare_node_parameter(
+            self, "worker_checkpoint", "", "checkpoint of a learned placement_policy (read once at start)"
         )
-        self.worker = PlacementWorker(config, policy, cache_size)
+        self.worker = PlacementWorker(config, policy, cache_size, checkpoint)
         self.create_service(PlanPlacement, "/packing/plan_placement", self.on_plan_placement)
         self.get_logger().info(f"ready: /packing/plan_placement (default policy {policy})")
 
+    @service_callback("plan_placement", (PlacementRequestError, MessageValidationError, ObjectHeightmapError))
     def on_plan_placement(
         self, request: PlanPlacement.Request, response: PlanPlacement.Response
     ) -> PlanPlacement.Response:
         start = time.perf_counter()
-        try:
-            box_heightmap = self.worker.box_heightmap(request.box_heightmap)
-            instance = catalog_instance(request.object)
-            com = request.object.center_of_mass
-            decision = self.worker.decide(
-                box_heightmap, instance, np.array([com.x, com.y, com.z]), request.placement_policy,
-                int(request.seed), request.episode_id,
-            )
-        except (PlacementRequestError, MessageValidationError, ObjectHeightmapError) as err:
-            return failed_response(self, response, f"plan_placement: {err}")
-        except Exception as err:  # noqa: BLE001 - a service must answer, never die
-            self.get_logger().error(traceback.format_exc())
-            return failed_response(self, response, f"plan_placement: internal error ({type(err).__name__}: {err})")
+        box_heightmap = self.worker.box_heightmap(request.box_heightmap)
+        instance = catalog_instance(request.object)
+        com = request.object.center_of_mass
+        decision = self.worker.decide(
+            box_heightmap, instance, np.array([com.x, com.y, com.z]), request.placement_policy,
+            int(request.seed), request.episode_id,
+        )
         response.success = True
         response.found = decision is not None
         if decision is None:
@@ -168,7 +167,7 @@ class WorkerNode(Node):
 
 def main(args: list[str] | None = None) -> None:
     """Run worker_node until SIGINT/SIGTERM."""
-    run_node("worker_node", WorkerNode, (ConfigError, PlacementRequestError), args)
+    run_node("worker_node", WorkerNode, (ConfigError, UnknownMethodError, CheckpointError), args)
 
 
 if __name__ == "__main__":

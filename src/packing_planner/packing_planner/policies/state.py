@@ -1,0 +1,70 @@
+"""What a sequence policy sees: the box, the remaining objects and the top-K candidates with their views.
+
+The top K (config.top_k) are the remaining objects with the largest
+bounding-box volume, ties by instance id. Their six principal views
+(packing_sim.object_views) are computed on first use and kept for the episode,
+so a heuristic that never reads them pays nothing.
+"""
+from __future__ import annotations
+
+from dataclasses import dataclass, field
+from functools import cached_property
+from typing import Iterable, Sequence
+
+import numpy as np
+
+from packing_sim.object_model import ObjectInstance
+from packing_sim.object_views import square_principal_views
+
+
+def top_k_by_bbox(objects: Iterable[ObjectInstance], k: int | None) -> list[ObjectInstance]:
+    """The k objects with the largest bounding-box volume (ties by instance id); k None: all, in that order."""
+    ranked = sorted(objects, key=lambda obj: (-obj.bbox_volume, obj.instance_id))
+    return ranked if k is None else ranked[:k]
+
+
+class ObjectViewCache:
+    """Six principal views per object instance, computed on first request and kept (one cache per episode)."""
+
+    def __init__(self, pixel_size: float) -> None:
+        self.pixel_size = pixel_size  # m, the box heightmap's
+        self._views: dict[int, np.ndarray] = {}
+
+    def views(self, instance: ObjectInstance) -> np.ndarray:
+        """float32 (6, n, n) metres in PRINCIPAL_VIEW_NAMES order, n pixels just covering the largest extent."""
+        if instance.instance_id not in self._views:
+            self._views[instance.instance_id] = square_principal_views(instance.scaled_mesh(), self.pixel_size)
+        return self._views[instance.instance_id]
+
+
+@dataclass(frozen=True)
+class Candidate:
+    """One of the top-K objects of a state, with its principal views (computed when first read)."""
+
+    instance: ObjectInstance
+    cache: ObjectViewCache | None = field(repr=False)
+
+    @property
+    def views(self) -> np.ndarray:
+        if self.cache is None:
+            raise ValueError(
+                "this PackingState has no view cache; build it with views=ObjectViewCache(config.box.pixel_size)"
+            )
+        return self.cache.views(self.instance)
+
+
+@dataclass(frozen=True)
+class PackingState:
+    """The episode's state before a sequence decision (and after a step, for an observer)."""
+
+    box_heightmap: np.ndarray  # box.shape, metres
+    remaining: Sequence[ObjectInstance]  # unpacked objects that may still fit
+    packed_volume: float  # m^3 of the objects in the box
+    stable_flags: tuple[bool, ...] = ()  # one per placement made so far (in the box or not): stayed stable
+    top_k: int | None = None  # how many candidates a learned manager chooses from; None: all
+    views: ObjectViewCache | None = field(default=None, repr=False)
+
+    @cached_property
+    def candidates(self) -> tuple[Candidate, ...]:
+        """The top_k remaining objects by bounding-box volume (ties by instance id), with their views."""
+        return tuple(Candidate(obj, self.views) for obj in top_k_by_bbox(self.remaining, self.top_k))
