@@ -1,6 +1,7 @@
 """Tests of landing heights (Eq. 1), legality, placement poses and box heightmap updates."""
 
 import math
+import multiprocessing
 
 import numpy as np
 import pytest
@@ -203,6 +204,25 @@ def test_bowl_in_a_corner_matches_the_reference_exactly():
     in_parallel = landing_height_maps(box_heightmap, [heightmaps.bottom for heightmaps in kept])
     for heightmaps, landing in zip(kept, in_parallel, strict=True):
         np.testing.assert_array_equal(landing, landing_height_map(box_heightmap, heightmaps.bottom))
+
+
+def test_landing_maps_work_in_a_child_forked_after_the_parent_used_the_thread_pool():
+    box_heightmap = np.random.default_rng(3).uniform(0.0, 0.05, (60, 60)).astype(np.float32)
+    bottoms = [np.zeros((5, 5), np.float32), np.zeros((7, 3), np.float32)]
+    expected = landing_height_maps(box_heightmap, bottoms)  # the pool's threads now run in this process
+
+    def child() -> None:
+        got = landing_height_maps(box_heightmap, bottoms)
+        raise SystemExit(0 if all(np.array_equal(a, b, equal_nan=True) for a, b in zip(got, expected)) else 1)
+
+    process = multiprocessing.get_context("fork").Process(target=child)
+    process.start()
+    process.join(timeout=60)
+    if process.is_alive():
+        process.kill()
+        process.join()
+        pytest.fail("landing_height_maps hung in a forked child: the cached thread pool was not reset at fork")
+    assert process.exitcode == 0
 
 
 def test_footprint_larger_than_the_box_is_all_nan():

@@ -85,6 +85,10 @@ def _threads() -> ThreadPoolExecutor:
     return ThreadPoolExecutor(max_workers=cores, thread_name_prefix="landing")
 
 
+# A forked child inherits the cached pool but none of its threads, and would wait on them forever.
+os.register_at_fork(after_in_child=_threads.cache_clear)
+
+
 def landing_height_maps(
     box_heightmap: np.ndarray, bottoms: Sequence[np.ndarray | BottomLevels]
 ) -> list[np.ndarray]:
