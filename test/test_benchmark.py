@@ -1,14 +1,25 @@
-"""The benchmark: statistics, table, JSON layout, on a tiny generated object set."""
+"""The benchmark: statistics, table, JSON layout, workers, shards and resume, on a tiny generated object set."""
 import json
 import math
+import os
+import shutil
+import signal
+import subprocess
+import sys
+from concurrent.futures import ProcessPoolExecutor
 
 import pytest
 import trimesh
 
-from packing_planner.evaluation.benchmark import format_table, mean_ci95, run_benchmark
-from packing_planner.evaluation.cases import load_set
+from conftest import ROOT
+from packing_planner import cli
+from packing_planner.evaluation import benchmark
+from packing_planner.evaluation.benchmark import Unit, run_benchmark
+from packing_planner.evaluation.cases import load_set, prepare_case
+from packing_planner.evaluation.shards import ShardStore, shard_inputs
+from packing_planner.evaluation.statistics import format_paired_table, format_table, mean_ci95, paired_differences
 from packing_planner.cli import main
-from packing_sim.config import PackingConfig
+from packing_sim.config import BoxSpec, ObjectiveWeights, PackingConfig
 
 
 def test_mean_and_95_percent_t_interval():
@@ -61,3 +72,207 @@ def test_benchmark_cli_writes_json_and_plot(tiny_set, tmp_path, capsys):
 def test_benchmark_rejects_unknown_methods_before_working(tiny_set, capsys):
     assert main(["benchmark", "--objects", str(tiny_set), "--methods", "random,bbox-pp"]) == 2
     assert "unknown method 'bbox-pp'" in capsys.readouterr().err
+
+
+def test_paired_differences_match_a_hand_computation():
+    def row(method, case, packed, c, p, s, j):
+        return {"method": method, "case": case, "packed": packed, "compactness": c, "pyramidality": p,
+                "stability": s, "objective": j}
+
+    rows = [
+        row("base", 0, 10, 0.50, 0.60, 1.00, 0.70), row("new", 0, 12, 0.55, 0.60, 0.90, 0.71),
+        row("base", 1, 11, 0.40, 0.50, 0.80, 0.60), row("new", 1, 11, 0.50, 0.70, 0.80, 0.66),
+        row("base", 2, 9, 0.45, 0.55, 0.90, 0.65), row("new", 2, 10, 0.45, 0.65, 1.00, 0.68),
+        row("other", 0, 10, 0.50, 0.60, 1.00, 0.70),  # ran on case 0 only: only that case is paired
+    ]
+    paired = paired_differences(rows, ["base", "new", "other"], "base")
+    assert set(paired) == {"new", "other"}
+    t975_2 = 4.302653  # t(0.975, 2)
+    # packed differences 2, 0, 1: mean 1, s = 1
+    assert paired["new"]["packed"]["mean"] == pytest.approx(1.0)
+    assert paired["new"]["packed"]["ci95"] == pytest.approx(t975_2 / math.sqrt(3), rel=1e-5)
+    # C differences .05, .10, 0: mean .05, s = .05
+    assert paired["new"]["compactness"]["mean"] == pytest.approx(0.05)
+    assert paired["new"]["compactness"]["ci95"] == pytest.approx(t975_2 * 0.05 / math.sqrt(3), rel=1e-5)
+    # P differences 0, .2, .1: mean .1, s = .1
+    assert paired["new"]["pyramidality"]["mean"] == pytest.approx(0.1)
+    assert paired["new"]["pyramidality"]["ci95"] == pytest.approx(t975_2 * 0.1 / math.sqrt(3), rel=1e-5)
+    # S differences -.1, 0, .1: mean 0, s = .1
+    assert paired["new"]["stability"]["mean"] == pytest.approx(0.0, abs=1e-12)
+    assert paired["new"]["stability"]["ci95"] == pytest.approx(t975_2 * 0.1 / math.sqrt(3), rel=1e-5)
+    # J differences .01, .06, .03: mean .0333, s = .025166
+    assert paired["new"]["objective"]["mean"] == pytest.approx(0.1 / 3)
+    assert paired["new"]["objective"]["ci95"] == pytest.approx(t975_2 * 0.0251661 / math.sqrt(3), rel=1e-5)
+    assert paired["other"]["packed"] == {"mean": 0.0, "ci95": 0.0}
+    table = format_paired_table(paired, "base")
+    assert "base" in table.splitlines()[0] and "+1.00 ± 2.48" in table
+
+
+def test_benchmark_cli_reports_paired_differences_from_the_baseline(tiny_set, tmp_path, capsys):
+    out = tmp_path / "bench.json"
+    code = main(["benchmark", "--objects", str(tiny_set), "--set", "all", "--cases", "2", "--items", "3",
+                 "--methods", "bbox-hm,random", "--baseline", "bbox-hm", "--json", str(out), "--workers", "1"])
+    assert code == 0
+    data = json.loads(out.read_text())
+    assert set(data) == {"methods", "paired", "config"}
+    assert set(data["paired"]) == {"random"}
+    assert set(data["paired"]["random"]) == {"packed", "compactness", "pyramidality", "stability", "objective"}
+    cases = {m: {c["case"]: c for c in data["methods"][m]["cases"]} for m in ("bbox-hm", "random")}
+    packed_differences = [cases["random"][i]["packed"] - cases["bbox-hm"][i]["packed"] for i in (0, 1)]
+    assert data["paired"]["random"]["packed"] == mean_ci95(packed_differences)
+    assert data["config"]["baseline"] == "bbox-hm" and data["config"]["out"] is None
+    assert "paired difference from bbox-hm" in capsys.readouterr().out
+
+
+def test_benchmark_rejects_a_baseline_not_among_the_methods_before_working(tiny_set, monkeypatch, capsys):
+    monkeypatch.setattr(cli, "_load", lambda *args: pytest.fail("objects were loaded before the check"))
+    assert main(["benchmark", "--objects", str(tiny_set), "--methods", "random,bbox-hm", "--baseline", "packit"]) == 2
+    assert "baseline 'packit' is not one of the methods (random, bbox-hm)" in capsys.readouterr().err
+
+
+HANG_SCRIPT = """
+import json, sys
+import numpy as np
+from packing_planner.evaluation.benchmark import run_benchmark
+from packing_planner.evaluation.cases import load_set
+from packing_planner.geometry.landing import landing_height_maps
+from packing_sim.config import PackingConfig
+
+if __name__ == "__main__":
+    box_heightmap = np.random.default_rng(0).uniform(0, 0.05, (60, 60)).astype(np.float32)
+    landing_height_maps(box_heightmap, [np.zeros((5, 5)), np.zeros((3, 7))])  # this process's pool now runs
+    config = PackingConfig()
+    _pool, models = load_set(config, "all", sys.argv[1], progress=False)
+    result = run_benchmark(config, models, "all", cases=2, items=3, methods=["bbox-hm"], seed=0, workers=2,
+                           progress=False)
+    print(json.dumps([c["packed"] for c in result["methods"]["bbox-hm"]["cases"]]))
+"""
+
+
+def test_benchmark_workers_answer_after_the_parent_computed_landing_maps(tiny_set, tmp_path):
+    script = tmp_path / "bench_after_landing.py"
+    script.write_text(HANG_SCRIPT)
+    source_paths = [str(ROOT / "src" / package) for package in ("packing_sim", "packing_planner", "packing_msgs_py")]
+    env = {**os.environ, "PYTHONPATH": os.pathsep.join(source_paths)}
+    process = subprocess.Popen([sys.executable, str(script), str(tiny_set)], env=env, stdout=subprocess.PIPE,
+                               stderr=subprocess.PIPE, text=True, start_new_session=True)
+    try:
+        stdout, stderr = process.communicate(timeout=240)
+    except subprocess.TimeoutExpired:
+        os.killpg(process.pid, signal.SIGKILL)
+        process.communicate()
+        pytest.fail("the benchmark hung: its workers never answered after the parent used the landing pool")
+    assert process.returncode == 0, stderr
+    assert json.loads(stdout.splitlines()[-1]) == [3, 3]
+
+
+@pytest.fixture(scope="module")
+def tiny_models(tiny_set):
+    return load_set(PackingConfig(), "all", tiny_set, progress=False)[1]
+
+
+def tiny_run(models, out, **changes):
+    arguments = {"cases": 2, "items": 3, "methods": ["bbox-hm", "random"], "seed": 7, "baseline": "bbox-hm"}
+    arguments.update(changes)
+    return run_benchmark(PackingConfig(), models, "all", workers=1, progress=False, out=out, **arguments)
+
+
+@pytest.fixture(scope="module")
+def sharded_run(tiny_models, tmp_path_factory):
+    """A finished tiny run's shard folder and JSON text."""
+    out = tmp_path_factory.mktemp("shards")
+    return out, json.dumps(tiny_run(tiny_models, out), indent=2)
+
+
+@pytest.fixture
+def submitted(monkeypatch):
+    """The units the benchmark hands to its process pool, in order."""
+    units = []
+
+    class CountingPool(ProcessPoolExecutor):
+        def submit(self, fn, /, *args, **kwargs):
+            units.append(args[0])
+            return super().submit(fn, *args, **kwargs)
+
+    monkeypatch.setattr(benchmark, "ProcessPoolExecutor", CountingPool)
+    return units
+
+
+@pytest.fixture
+def prepared_seeds(monkeypatch):
+    """The case seeds the benchmark prepares (draw + convex decompositions)."""
+    seeds = []
+
+    def counting_prepare_case(config, models, items, seed, **kwargs):
+        seeds.append(seed)
+        return prepare_case(config, models, items, seed, **kwargs)
+
+    monkeypatch.setattr(benchmark, "prepare_case", counting_prepare_case)
+    return seeds
+
+
+def shard_times(folder):
+    return {path.name: path.stat().st_mtime_ns for path in folder.rglob("case*.json")}
+
+
+def test_a_sharded_run_writes_one_shard_per_unit_and_nothing_else(sharded_run):
+    out, text = sharded_run
+    result = json.loads(text)
+    key = result["config"]["shard_key"]
+    assert [p.name for p in out.iterdir()] == [key]
+    assert sorted(p.name for p in (out / key).iterdir()) == [
+        "case0000-bbox-hm.json", "case0000-random.json", "case0001-bbox-hm.json", "case0001-random.json", "key.json"
+    ]
+    assert result["config"]["out"] == str(out) and set(result["paired"]) == {"random"}
+
+
+def test_a_rerun_runs_no_unit_and_gives_identical_json(sharded_run, tiny_models, submitted, prepared_seeds):
+    out, text = sharded_run
+    before = shard_times(out)
+    assert json.dumps(tiny_run(tiny_models, out), indent=2) == text
+    assert submitted == [] and prepared_seeds == []
+    assert shard_times(out) == before
+
+
+def test_a_deleted_shard_is_the_only_unit_run_again(sharded_run, tiny_models, tmp_path, submitted, prepared_seeds):
+    out = tmp_path / "shards"
+    shutil.copytree(sharded_run[0], out)
+    first = json.loads(sharded_run[1])
+    (deleted,) = out.glob("*/case0001-random.json")
+    deleted.unlink()
+    kept = shard_times(out)
+    result = tiny_run(tiny_models, out)
+    assert submitted == [Unit(1, 8, "random")] and prepared_seeds == [8]
+    assert deleted.exists() and {k: v for k, v in shard_times(out).items() if k in kept} == kept
+    assert result["methods"]["bbox-hm"] == first["methods"]["bbox-hm"]
+    rerun, before = result["methods"]["random"]["cases"], first["methods"]["random"]["cases"]
+    assert rerun[0] == before[0]
+    timings = {"latency_s", "episode_s", "heightmap_s"}
+    assert {k: v for k, v in rerun[1].items() if k not in timings} == {
+        k: v for k, v in before[1].items() if k not in timings
+    }
+
+
+def test_other_arguments_never_reuse_shards(sharded_run, tiny_models, tiny_set, tmp_path, submitted):
+    config = PackingConfig()
+
+    def key(config=config, models=tiny_models, set_name="all", items=3, seed=7):
+        return ShardStore(tmp_path / "keys", shard_inputs(config, models, set_name, items, seed)).key
+
+    copied = shutil.copytree(tiny_set, tmp_path / "copied-objects")
+    box = config.box
+    keys = [
+        key(),
+        key(config=config.replace(box=BoxSpec(box.length, box.width, box.height, 100))),
+        key(config=config.replace(objective=ObjectiveWeights(1.0, 0.0, 0.0))),
+        key(set_name="easy"),
+        key(items=4),
+        key(seed=8),
+        key(models=tiny_models[:1]),
+        key(models=load_set(config, "all", copied, progress=False)[1]),
+    ]
+    assert len(set(keys)) == len(keys)
+    out = tmp_path / "shards"
+    shutil.copytree(sharded_run[0], out)
+    tiny_run(tiny_models, out, items=2)
+    assert len(submitted) == 4 and len(list(out.iterdir())) == 2

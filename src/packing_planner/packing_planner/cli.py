@@ -84,18 +84,22 @@ def cmd_plan(args: argparse.Namespace) -> int:
 
 
 def cmd_benchmark(args: argparse.Namespace) -> int:
-    from packing_planner.evaluation.benchmark import format_table, run_benchmark
+    from packing_planner.evaluation.benchmark import check_methods, run_benchmark
     from packing_planner.evaluation.render import save_benchmark_png
+    from packing_planner.evaluation.statistics import format_paired_table, format_table
 
     config = _config(args)
     methods = [m.strip() for m in args.methods.split(",") if m.strip()]
-    for method in methods:
-        method_parts(method)
+    check_methods(methods, args.baseline)
     _pool, models = _load(config, args)
     result = run_benchmark(
-        config, models, args.set, args.cases, args.items, methods, args.seed, workers=args.workers
+        config, models, args.set, args.cases, args.items, methods, args.seed, workers=args.workers,
+        baseline=args.baseline, out=args.out,
     )
     print(format_table(result["methods"]))
+    if args.baseline:
+        print()
+        print(format_paired_table(result["paired"], args.baseline))
     json_path = Path(args.json)
     json_path.parent.mkdir(parents=True, exist_ok=True)
     json_path.write_text(json.dumps(result, indent=2))
@@ -245,6 +249,10 @@ def build_parser() -> argparse.ArgumentParser:
     p.add_argument("--items", type=int, default=50)
     p.add_argument("--methods", default=DEFAULT_METHODS)
     p.add_argument("--seed", type=int, default=0)
+    p.add_argument("--baseline", metavar="METHOD",
+                   help="one of --methods: also report every other method's paired per-case difference from it")
+    p.add_argument("--out", metavar="DIR",
+                   help="shard folder: each finished (case, method) is saved there and a rerun skips it")
     p.add_argument("--json", default="benchmark.json")
     p.add_argument("--png", help="plot path (default: next to the JSON)")
     _add_common(p)

@@ -1,112 +1,104 @@
 """The paper's comparison (Tables IV/V): several methods on the same seeded cases.
 
-Cases run in worker processes, each with its own PyBullet simulator; every
-method packs the same cases. Results: mean and 95 % t-interval per metric.
+The work is split into units, one (case, method) each, run in worker processes
+(each with its own PyBullet simulator) started by a fork server: a worker is
+never forked from this process, whose threads (landing's pool, tqdm) it could
+not use. With `out`, every finished unit is a shard file (see shards.py) and a
+rerun with the same arguments runs only the missing units; cases whose units
+are all done are not even prepared. Results: mean and 95 % t-interval per
+metric and, with a baseline, of the paired per-case differences from it.
 """
 from __future__ import annotations
 
-import math
-import multiprocessing
-import queue
 import time
-from concurrent.futures import ProcessPoolExecutor
-from dataclasses import asdict, replace
+from concurrent.futures import ProcessPoolExecutor, as_completed
+from dataclasses import asdict, dataclass, replace
+from pathlib import Path
 from typing import Any, Sequence
 
-import numpy as np
-from scipy import stats
 from tqdm import tqdm
 
+from packing_msgs_py.plan import PackingPlan
+from packing_sim.config import PackingConfig, config_to_dict
+from packing_sim.convex_decomposition import process_context
 from packing_sim.object_model import ObjectInstance, ObjectModel
 from packing_sim.simulator import PackingSimulator
 
 from packing_planner.evaluation.cases import prepare_case
-from packing_sim.config import PackingConfig, config_to_dict
 from packing_planner.evaluation.episode import PolicyPlacer, case_heightmaps, run_episode
+from packing_planner.evaluation.shards import ShardStore, shard_inputs
+from packing_planner.evaluation.statistics import paired_differences, summarize
 from packing_planner.policies.methods import make_method, method_parts
-from packing_msgs_py.plan import PackingPlan
 
-METRICS = ("compactness", "pyramidality", "stability", "packed", "latency_s")
+
+@dataclass(frozen=True)
+class Unit:
+    """One method on one case: the benchmark's unit of work (and of its shards)."""
+
+    case: int  # index in the run, 0..cases-1
+    seed: int  # the case's seed: base seed + case
+    method: str
+
 
 _worker: dict[str, Any] = {}
 
 
-def _init_worker(config: PackingConfig, progress: Any) -> None:
+def _init_worker(config: PackingConfig) -> None:
     _worker["config"] = config
-    _worker["progress"] = progress
     _worker["simulator"] = PackingSimulator(config.box, config.sim)
+    _worker["heightmaps"] = (None, {}, 0.0)  # (case index, maps, seconds) of the last case seen
 
 
-def _run_case(
-    case_index: int, case_seed: int, case: list[ObjectInstance], methods: Sequence[str], set_name: str
-) -> list[dict[str, Any]]:
-    """Every method on one case, in this worker's simulator."""
+def _heightmaps_of(unit: Unit, case: list[ObjectInstance]) -> tuple[dict, float]:
+    """The case's per-orientation heightmaps, computed once per case in this worker."""
+    cached_case, maps, seconds = _worker["heightmaps"]
+    if cached_case != unit.case:
+        maps, seconds = case_heightmaps(case, _worker["config"])
+        _worker["heightmaps"] = (unit.case, maps, seconds)
+    return maps, seconds
+
+
+def _run_unit(unit: Unit, case: list[ObjectInstance], set_name: str, store: ShardStore | None) -> dict[str, Any]:
+    """One method on one case in this worker's simulator; its row, also saved as a shard."""
     config: PackingConfig = _worker["config"]
-    progress = _worker["progress"]
-    heightmaps, heightmap_time = case_heightmaps(case, config)
-    rows = []
+    simulator: PackingSimulator = _worker["simulator"]
+    heightmaps, heightmap_time = _heightmaps_of(unit, case)
+    # fresh copies: no method reuses the level splits and pooled maps another one cached
+    fresh = {key: [replace(oriented) for oriented in maps] for key, maps in heightmaps.items()}
+    sequence, policy = make_method(unit.method, config, seed=unit.seed)
+    plan = PackingPlan(method=unit.method, set_name=set_name, seed=unit.seed, items=len(case))
+    start = time.perf_counter()
+    simulator.reset()
+    run_episode(case, sequence, PolicyPlacer(policy, fresh, config.box.pixel_size), simulator, config, plan)
+    row = {
+        "method": unit.method,
+        "case": unit.case,
+        "seed": unit.seed,
+        **asdict(plan.metrics),
+        "placements": len(plan.placements),
+        "skipped": len(plan.skipped),
+        "episode_s": time.perf_counter() - start,
+        "heightmap_s": heightmap_time,
+    }
+    if store is not None:
+        store.save(unit.case, unit.method, row)
+    return row
+
+
+def check_methods(methods: Sequence[str], baseline: str | None = None) -> None:
+    """Fail before any work on no, unknown or repeated methods, or a baseline not among them."""
+    if not methods:
+        raise ValueError("no methods to compare; name at least one, e.g. --methods bbox-hm,stable-hm")
     for method in methods:
-        sequence, policy = make_method(method, config, seed=case_seed)
-        plan = PackingPlan(method=method, set_name=set_name, seed=case_seed, items=len(case))
-        simulator = _worker["simulator"]
-        # fresh copies: no method reuses the level splits and pooled maps another one cached
-        fresh = {key: [replace(oriented) for oriented in maps] for key, maps in heightmaps.items()}
-        start = time.perf_counter()
-        simulator.reset()
-        run_episode(
-            case,
-            sequence,
-            PolicyPlacer(policy, fresh, config.box.pixel_size),
-            simulator,
-            config,
-            plan,
-            on_placement=(lambda _p: progress.put(1)) if progress is not None else None,
+        method_parts(method)
+    repeated = sorted({method for method in methods if list(methods).count(method) > 1})
+    if repeated:
+        raise ValueError(f"method(s) {', '.join(repeated)} listed more than once; list each method once")
+    if baseline is not None and baseline not in methods:
+        raise ValueError(
+            f"baseline {baseline!r} is not one of the methods ({', '.join(methods)}); "
+            "add it to --methods or choose one of them"
         )
-        rows.append(
-            {
-                "method": method,
-                "case": case_index,
-                "seed": case_seed,
-                **asdict(plan.metrics),
-                "placements": len(plan.placements),
-                "skipped": len(plan.skipped),
-                "episode_s": time.perf_counter() - start,
-                "heightmap_s": heightmap_time,
-            }
-        )
-    return rows
-
-
-def mean_ci95(values: Sequence[float]) -> dict[str, float]:
-    """Mean and half-width of the 95 % Student-t interval (0 for a single value)."""
-    data = np.asarray(values, float)
-    mean = float(data.mean()) if data.size else math.nan
-    if data.size < 2:
-        return {"mean": mean, "ci95": 0.0}
-    half = float(stats.t.ppf(0.975, data.size - 1) * data.std(ddof=1) / math.sqrt(data.size))
-    return {"mean": mean, "ci95": half}
-
-
-def summarize(rows: Sequence[dict[str, Any]], methods: Sequence[str]) -> dict[str, dict[str, Any]]:
-    """Per method: each metric's mean and 95 % interval, plus the per-case rows."""
-    summary = {}
-    for method in methods:
-        cases = sorted((r for r in rows if r["method"] == method), key=lambda r: r["case"])
-        summary[method] = {key: mean_ci95([r[key] for r in cases]) for key in METRICS}
-        summary[method]["cases"] = cases
-    return summary
-
-
-def format_table(summary: dict[str, dict[str, Any]]) -> str:
-    """The paper's table layout: C, P, S, objects packed, latency per object (mean ± 95 %)."""
-    header = f"{'method':<22}{'C':>16}{'P':>16}{'S':>16}{'# obj':>16}{'lat. (s)':>18}"
-    lines = [header, "-" * len(header)]
-    for method, row in summary.items():
-        cells = []
-        for key, digits in zip(METRICS, (3, 3, 3, 2, 3)):
-            cells.append(f"{row[key]['mean']:.{digits}f} ± {row[key]['ci95']:.{digits}f}")
-        lines.append(f"{method:<22}" + "".join(f"{c:>16}" for c in cells[:4]) + f"{cells[4]:>18}")
-    return "\n".join(lines)
 
 
 def run_benchmark(
@@ -119,50 +111,69 @@ def run_benchmark(
     seed: int,
     workers: int = 1,
     progress: bool = True,
+    baseline: str | None = None,
+    out: str | Path | None = None,
 ) -> dict[str, Any]:
-    """Run every method on `cases` test cases drawn from `models`; returns the JSON-ready result."""
-    for method in methods:
-        method_parts(method)  # fail before any work on a typo
-    drawn = [
-        (i, seed + i, prepare_case(config, models, items, seed + i, workers=workers, progress=progress))
-        for i in range(cases)
-    ]
-    context = multiprocessing.get_context("fork")
-    ticks = context.Queue() if progress else None
-    total = cases * len(methods) * items
-    rows: list[dict[str, Any]] = []
-    with ProcessPoolExecutor(max(1, workers), mp_context=context, initializer=_init_worker,
-                             initargs=(config, ticks)) as pool:
-        futures = [pool.submit(_run_case, i, s, case, list(methods), set_name) for i, s, case in drawn]
-        with tqdm(total=total, desc="benchmark placements", disable=not progress, unit="obj") as bar:
-            while not all(f.done() for f in futures):
-                _drain(ticks, bar, timeout=0.5)
-            _drain(ticks, bar, timeout=0.0)
-            bar.total = bar.n  # episodes end early when objects no longer fit
-            bar.refresh()
-        for future in futures:
-            rows.extend(future.result())
+    """Run every method on `cases` test cases drawn from `models`; returns the JSON-ready result.
+
+    With `out`, finished units are read from and written to shards under it
+    (see shards.py), so the same call again runs nothing and returns the same result.
+    """
+    check_methods(methods, baseline)
+    store = ShardStore(out, shard_inputs(config, models, set_name, items, seed)) if out is not None else None
+    units = [Unit(case, seed + case, method) for case in range(cases) for method in methods]
+    rows = {unit: store.load(unit.case, unit.method) for unit in units} if store else {}
+    rows = {unit: row for unit, row in rows.items() if row is not None}
+    pending = [unit for unit in units if unit not in rows]
+    prepared = {
+        case: prepare_case(config, models, items, seed + case, workers=workers, progress=progress)
+        for case in sorted({unit.case for unit in pending})
+    }
+    with tqdm(total=len(units), initial=len(rows), desc="benchmark units (case x method)", unit="unit",
+              disable=not progress) as bar:
+        if pending:
+            rows.update(_run_units(pending, prepared, config, set_name, store, workers, bar))
+    ordered = [rows[unit] for unit in units]
     return {
-        "methods": summarize(rows, methods),
+        "methods": summarize(ordered, methods),
+        "paired": paired_differences(ordered, methods, baseline) if baseline is not None else {},
         "config": {
             "set": set_name,
             "cases": cases,
             "items": items,
             "seed": seed,
             "workers": workers,
+            "baseline": baseline,
+            "out": str(out) if out is not None else None,
+            "shard_key": store.key if store else None,
             "pool_size": len(models),
             "packing": config_to_dict(config),
         },
     }
 
 
-def _drain(ticks: Any, bar: tqdm, timeout: float) -> None:
-    if ticks is None:
-        time.sleep(timeout)
-        return
-    try:
-        bar.update(ticks.get(timeout=timeout) if timeout else ticks.get_nowait())
-        while True:
-            bar.update(ticks.get_nowait())
-    except queue.Empty:
-        pass
+def _run_units(
+    units: Sequence[Unit],
+    prepared: dict[int, list[ObjectInstance]],
+    config: PackingConfig,
+    set_name: str,
+    store: ShardStore | None,
+    workers: int,
+    bar: tqdm,
+) -> dict[Unit, dict[str, Any]]:
+    """Rows of `units`, run in `workers` processes; with a store, the rows as read back from their shards."""
+    rows = {}
+    with ProcessPoolExecutor(max(1, min(workers, len(units))), mp_context=process_context(),
+                             initializer=_init_worker, initargs=(config,)) as pool:
+        futures = {pool.submit(_run_unit, unit, prepared[unit.case], set_name, store): unit for unit in units}
+        try:
+            for future in as_completed(futures):
+                unit = futures[future]
+                row = future.result()
+                # read back, so that a first run and a resumed one give the same JSON
+                rows[unit] = store.load(unit.case, unit.method) if store else row
+                bar.update()
+        except BaseException:
+            pool.shutdown(cancel_futures=True)  # units already running still finish and save their shards
+            raise
+    return rows
