@@ -143,9 +143,10 @@ if __name__ == "__main__":
     landing_height_maps(box_heightmap, [np.zeros((5, 5)), np.zeros((3, 7))])  # this process's pool now runs
     config = PackingConfig()
     _pool, models = load_set(config, "all", sys.argv[1], progress=False)
-    result = run_benchmark(config, models, "all", cases=2, items=3, methods=["bbox-hm"], seed=0, workers=2,
-                           progress=False)
-    print(json.dumps([c["packed"] for c in result["methods"]["bbox-hm"]["cases"]]))
+    # random-legal is the placement that computes landing maps on landing's thread pool
+    result = run_benchmark(config, models, "all", cases=2, items=3, methods=["random+random-legal"], seed=0,
+                           workers=2, progress=False)
+    print(json.dumps([c["placements"] for c in result["methods"]["random+random-legal"]["cases"]]))
 """
 
 
@@ -163,7 +164,7 @@ def test_benchmark_workers_answer_after_the_parent_computed_landing_maps(tiny_se
         process.communicate()
         pytest.fail("the benchmark hung: its workers never answered after the parent used the landing pool")
     assert process.returncode == 0, stderr
-    assert json.loads(stdout.splitlines()[-1]) == [3, 3]
+    assert json.loads(stdout.splitlines()[-1]) == [3, 3]  # three small boxes always fit
 
 
 @pytest.fixture(scope="module")
