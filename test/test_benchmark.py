@@ -14,7 +14,7 @@ import trimesh
 from conftest import ROOT
 from packing_planner import cli
 from packing_planner.evaluation import benchmark
-from packing_planner.evaluation.benchmark import Unit, run_benchmark
+from packing_planner.evaluation.benchmark import Unit, next_unit, run_benchmark
 from packing_planner.evaluation.cases import load_set, prepare_case
 from packing_planner.evaluation.shards import ShardStore, shard_inputs
 from packing_planner.evaluation.statistics import format_paired_table, format_table, mean_ci95, paired_differences
@@ -277,3 +277,19 @@ def test_other_arguments_never_reuse_shards(sharded_run, tiny_models, tiny_set, 
     shutil.copytree(sharded_run[0], out)
     tiny_run(tiny_models, out, items=2)
     assert len(submitted) == 4 and len(list(out.iterdir())) == 2
+
+
+def test_a_free_worker_gets_its_previous_case_then_an_idle_case_then_the_longest_queue():
+    waiting = [Unit(case, case, method) for case in (1, 2, 3) for method in ("a", "b")] + [Unit(3, 3, "c")]
+    assert next_unit(waiting, previous_case=2, busy_cases={1, 3}) == Unit(2, 2, "a")
+    assert next_unit(waiting, previous_case=0, busy_cases={1, 3}) == Unit(2, 2, "a")
+    assert next_unit(waiting, previous_case=0, busy_cases={1, 2, 3}) == Unit(3, 3, "a")
+    assert next_unit(waiting, previous_case=None, busy_cases=set()) == Unit(1, 1, "a")
+
+
+def test_a_file_given_as_shard_folder_is_refused(tiny_set, tmp_path, capsys):
+    not_a_folder = tmp_path / "results.json"
+    not_a_folder.write_text("{}")
+    assert main(["benchmark", "--objects", str(tiny_set), "--set", "all", "--methods", "random",
+                 "--out", str(not_a_folder), "--json", str(tmp_path / "b.json")]) == 2
+    assert "is a file; give --out a folder" in capsys.readouterr().err

@@ -3,15 +3,18 @@
 The work is split into units, one (case, method) each, run in worker processes
 (each with its own PyBullet simulator) started by a fork server: a worker is
 never forked from this process, whose threads (landing's pool, tqdm) it could
-not use. With `out`, every finished unit is a shard file (see shards.py) and a
-rerun with the same arguments runs only the missing units; cases whose units
-are all done are not even prepared. Results: mean and 95 % t-interval per
-metric and, with a baseline, of the paired per-case differences from it.
+not use. A worker keeps the heightmaps of its last case and gets that case's
+units first, so a case's heightmaps are computed about once. With `out`, every
+finished unit is a shard file (see shards.py) and a rerun with the same
+arguments runs only the missing units; cases whose units are all done are not
+even prepared. Results: mean and 95 % t-interval per metric and, with a
+baseline, of the paired per-case differences from it.
 """
 from __future__ import annotations
 
 import time
-from concurrent.futures import ProcessPoolExecutor, as_completed
+from collections import Counter
+from concurrent.futures import FIRST_COMPLETED, ProcessPoolExecutor, wait
 from dataclasses import asdict, dataclass, replace
 from pathlib import Path
 from typing import Any, Sequence
@@ -161,19 +164,47 @@ def _run_units(
     workers: int,
     bar: tqdm,
 ) -> dict[Unit, dict[str, Any]]:
-    """Rows of `units`, run in `workers` processes; with a store, the rows as read back from their shards."""
-    rows = {}
-    with ProcessPoolExecutor(max(1, min(workers, len(units))), mp_context=process_context(),
-                             initializer=_init_worker, initargs=(config,)) as pool:
-        futures = {pool.submit(_run_unit, unit, prepared[unit.case], set_name, store): unit for unit in units}
-        try:
-            for future in as_completed(futures):
-                unit = futures[future]
+    """Rows of `units`, run in `workers` processes; with a store, the rows as read back from their shards.
+
+    Each worker process is its own executor, so that the next unit it gets can
+    be chosen (see next_unit) to reuse the case heightmaps it computed last.
+    """
+    context = process_context()
+    slots = [
+        ProcessPoolExecutor(1, mp_context=context, initializer=_init_worker, initargs=(config,))
+        for _ in range(max(1, min(workers, len(units))))
+    ]
+    previous_case: list[int | None] = [None] * len(slots)
+    waiting, running, rows = list(units), {}, {}
+    try:
+        while waiting or running:
+            for slot, pool in enumerate(slots):
+                if waiting and slot not in {s for s, _ in running.values()}:
+                    unit = next_unit(waiting, previous_case[slot], {u.case for _, u in running.values()})
+                    waiting.remove(unit)
+                    previous_case[slot] = unit.case
+                    running[pool.submit(_run_unit, unit, prepared[unit.case], set_name, store)] = (slot, unit)
+            done, _ = wait(running, return_when=FIRST_COMPLETED)
+            for future in done:
+                _slot, unit = running.pop(future)
                 row = future.result()
                 # read back, so that a first run and a resumed one give the same JSON
                 rows[unit] = store.load(unit.case, unit.method) if store else row
                 bar.update()
-        except BaseException:
-            pool.shutdown(cancel_futures=True)  # units already running still finish and save their shards
-            raise
+    finally:
+        for pool in slots:  # on an error, units already running still finish and save their shards
+            pool.shutdown(cancel_futures=True)
     return rows
+
+
+def next_unit(waiting: Sequence[Unit], previous_case: int | None, busy_cases: set[int]) -> Unit:
+    """The unit a free worker runs next: one of its previous case (whose heightmaps it holds),
+    else of a case no other worker runs, else of the case with the most units waiting."""
+    for preferred in (
+        [unit for unit in waiting if unit.case == previous_case],
+        [unit for unit in waiting if unit.case not in busy_cases],
+    ):
+        if preferred:
+            return preferred[0]
+    case, _count = Counter(unit.case for unit in waiting).most_common(1)[0]
+    return next(unit for unit in waiting if unit.case == case)

@@ -43,9 +43,12 @@ class ShardStore:
     """The shard folder of one set of inputs under `out`."""
 
     def __init__(self, out: str | Path, inputs: dict[str, Any]) -> None:
+        if Path(out).exists() and not Path(out).is_dir():
+            raise ValueError(f"the shard folder {out} is a file; give --out a folder (new, or one of an earlier run)")
         self.key = cache_key("benchmark", inputs)[:16]
         self.folder = Path(out) / self.key
-        write_json(self.folder / "key.json", inputs)
+        if not (self.folder / "key.json").exists():
+            write_json(self.folder / "key.json", inputs)
 
     def path(self, case: int, method: str) -> Path:
         """Where the unit's row is (or will be) written."""
