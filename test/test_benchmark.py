@@ -1,6 +1,7 @@
 """The benchmark: statistics, table, JSON layout, workers, shards and resume, on a tiny generated object set."""
 import json
 import math
+import multiprocessing
 import os
 import shutil
 import signal
@@ -20,6 +21,7 @@ from packing_planner.evaluation.shards import ShardStore, shard_inputs
 from packing_planner.evaluation.statistics import format_paired_table, format_table, mean_ci95, paired_differences
 from packing_planner.cli import main
 from packing_sim.config import BoxSpec, ObjectiveWeights, PackingConfig
+from packing_sim.convex_decomposition import process_context
 
 
 def test_mean_and_95_percent_t_interval():
@@ -293,3 +295,14 @@ def test_a_file_given_as_shard_folder_is_refused(tiny_set, tmp_path, capsys):
     assert main(["benchmark", "--objects", str(tiny_set), "--set", "all", "--methods", "random",
                  "--out", str(not_a_folder), "--json", str(tmp_path / "b.json")]) == 2
     assert "is a file; give --out a folder" in capsys.readouterr().err
+
+
+def test_benchmark_workers_import_the_callers_code_not_an_installed_copy():
+    """conftest puts this checkout's src/ first on sys.path; a worker must use the same modules."""
+    import packing_sim
+
+    process_context()  # as mesh analysis does before a benchmark: a fork server preloading packing_sim
+    context = multiprocessing.get_context(benchmark.WORKER_START_METHOD)
+    with ProcessPoolExecutor(1, mp_context=context) as pool:
+        worker_file = pool.submit(eval, "__import__('packing_sim').__file__").result(timeout=120)
+    assert worker_file == packing_sim.__file__

@@ -1,10 +1,12 @@
 """The paper's comparison (Tables IV/V): several methods on the same seeded cases.
 
 The work is split into units, one (case, method) each, run in worker processes
-(each with its own PyBullet simulator) started by a fork server: a worker is
-never forked from this process, whose threads (landing's pool, tqdm) it could
-not use. A worker keeps the heightmaps of its last case and gets that case's
-units first, so a case's heightmaps are computed about once. With `out`, every
+(each with its own PyBullet simulator) that are spawned: never forked from this
+process, whose threads (landing's pool, tqdm) a fork could not use, and
+importing this process's code (its sys.path; Python 3.11's fork server imports
+its preloaded modules from the default path, e.g. an installed copy). A worker
+keeps the heightmaps of its last case and gets that case's units first, so a
+case's heightmaps are computed about once. With `out`, every
 finished unit is a shard file (see shards.py) and a rerun with the same
 arguments runs only the missing units; cases whose units are all done are not
 even prepared. Results: mean and 95 % t-interval per metric and, with a
@@ -12,6 +14,7 @@ baseline, of the paired per-case differences from it.
 """
 from __future__ import annotations
 
+import multiprocessing
 import time
 from collections import Counter
 from concurrent.futures import FIRST_COMPLETED, ProcessPoolExecutor, wait
@@ -23,7 +26,6 @@ from tqdm import tqdm
 
 from packing_msgs_py.plan import PackingPlan
 from packing_sim.config import PackingConfig, config_to_dict
-from packing_sim.convex_decomposition import process_context
 from packing_sim.object_model import ObjectInstance, ObjectModel
 from packing_sim.simulator import PackingSimulator
 
@@ -32,6 +34,8 @@ from packing_planner.evaluation.episode import PolicyPlacer, case_heightmaps, ru
 from packing_planner.evaluation.shards import ShardStore, shard_inputs
 from packing_planner.evaluation.statistics import paired_differences, summarize
 from packing_planner.policies.methods import make_method, method_parts
+
+WORKER_START_METHOD = "spawn"  # see the module docstring
 
 
 @dataclass(frozen=True)
@@ -169,7 +173,7 @@ def _run_units(
     Each worker process is its own executor, so that the next unit it gets can
     be chosen (see next_unit) to reuse the case heightmaps it computed last.
     """
-    context = process_context()
+    context = multiprocessing.get_context(WORKER_START_METHOD)
     slots = [
         ProcessPoolExecutor(1, mp_context=context, initializer=_init_worker, initargs=(config,))
         for _ in range(max(1, min(workers, len(units))))
