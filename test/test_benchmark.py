@@ -20,7 +20,8 @@ from packing_planner.evaluation.cases import load_set, prepare_case
 from packing_planner.evaluation.shards import ShardStore, shard_inputs
 from packing_planner.evaluation.statistics import format_paired_table, format_table, mean_ci95, paired_differences
 from packing_planner.cli import main
-from packing_sim.config import BoxSpec, ObjectiveWeights, PackingConfig
+from packing_sim.config import BoxSpec
+from packing_planner.settings import ObjectiveWeights, PackingConfig
 from packing_sim.convex_decomposition import process_context
 
 
@@ -138,7 +139,7 @@ import numpy as np
 from packing_planner.evaluation.benchmark import run_benchmark
 from packing_planner.evaluation.cases import load_set
 from packing_planner.geometry.landing import landing_height_maps
-from packing_sim.config import PackingConfig
+from packing_planner.settings import PackingConfig
 
 if __name__ == "__main__":
     box_heightmap = np.random.default_rng(0).uniform(0, 0.05, (60, 60)).astype(np.float32)

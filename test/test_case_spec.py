@@ -8,7 +8,8 @@ import pytest
 import trimesh
 
 from packing_sim.case_spec import CaseSpec, CaseSpecError, build_case, check_case_spec, physics_ready
-from packing_sim.config import CaseConfig, PackingConfig, PoolConfig
+from packing_sim.config import CaseConfig, PoolConfig
+from packing_planner.settings import PackingConfig
 
 CONFIG = PackingConfig()
 

@@ -3,7 +3,9 @@ import math
 
 import pytest
 
-from packing_sim.config import ConfigError, PackingConfig, config_from_dict, load_config
+from packing_sim.config import ConfigError
+
+from packing_planner.settings import PackingConfig, config_from_dict, load_config
 from conftest import ROOT
 
 

@@ -24,7 +24,8 @@ from packing_planner.policies.methods import make_method
 from packing_planner.evaluation.planning import plan_case
 from packing_msgs_py.plan import PackingPlan
 from packing_sim.case_spec import CaseSpec, build_case
-from packing_sim.config import BoxSpec, HeuristicConfig, PackingConfig
+from packing_sim.config import BoxSpec
+from packing_planner.settings import HeuristicConfig, PackingConfig
 from packing_sim.object_model import MeshError, ObjectInstance
 from packing_sim.object_sets import draw_case
 from packing_sim.simulator import PackingSimulator, SimulationError

@@ -11,7 +11,7 @@ from pathlib import Path
 from conftest import ROOT
 
 PACKAGE = ROOT / "src" / "packing_planner" / "packing_planner"
-LAYERS = ("geometry", "policies", "evaluation", "ros", "cli")  # each may import only from itself and those before
+LAYERS = ("settings", "geometry", "policies", "evaluation", "ros", "cli")  # each may import only from itself and those before
 
 
 def _room(parts: tuple[str, ...], where: str) -> int:
@@ -94,7 +94,7 @@ from conftest import AnalyticSimulator, RecordingPolicy, shape_case
 from packing_msgs_py.plan import PackingPlan
 from packing_planner.evaluation.episode import PolicyPlacer, case_heightmaps, run_episode
 from packing_planner.policies.methods import make_method
-from packing_sim.config import PackingConfig
+from packing_planner.settings import PackingConfig
 
 config = PackingConfig()
 packed = {}

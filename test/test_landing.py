@@ -18,7 +18,7 @@ from packing_planner.geometry.box_heightmap import (
     place_on_heightmap,
     validate_heightmap,
 )
-from packing_sim.config import OrientationConfig
+from packing_planner.settings import OrientationConfig
 from packing_planner.geometry.landing import (
     footprint_corner,
     landing_height_map,

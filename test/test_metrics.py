@@ -7,7 +7,7 @@ import pytest
 import trimesh
 
 from packing_planner.geometry.box_heightmap import downsample_max, place_on_heightmap
-from packing_sim.config import ObjectiveWeights, OrientationConfig
+from packing_planner.settings import ObjectiveWeights, OrientationConfig
 from packing_planner.geometry.landing import landing_height_map
 from packing_planner.evaluation.metrics import compactness, objective, pyramidality, stability_rate
 from packing_planner.geometry.object_heightmaps import oriented_heightmaps

@@ -12,7 +12,8 @@ import pytest
 import trimesh
 
 from packing_sim import convex_decomposition, mesh_preprocess
-from packing_sim.config import CaseConfig, PackingConfig, PoolConfig
+from packing_sim.config import CaseConfig, PoolConfig
+from packing_planner.settings import PackingConfig
 from packing_sim.mesh_cache import read_obj_parts, write_obj_parts
 from packing_sim.mesh_preprocess import analyse_mesh
 from packing_sim.mesh_sources import (

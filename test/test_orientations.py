@@ -5,7 +5,7 @@ import math
 import numpy as np
 from scipy.spatial.transform import Rotation
 
-from packing_sim.config import OrientationConfig
+from packing_planner.settings import OrientationConfig
 from packing_planner.geometry.orientations import euler_to_matrix, matrix_to_quaternion, orientation_set
 
 

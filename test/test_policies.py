@@ -2,7 +2,7 @@
 import numpy as np
 import pytest
 
-from packing_sim.config import HeuristicConfig, OrientationConfig, PackingConfig
+from packing_planner.settings import HeuristicConfig, OrientationConfig, PackingConfig
 from packing_planner.geometry.box_heightmap import place_on_heightmap
 from packing_planner.geometry.landing import footprint_corner, landing_height_map
 from packing_planner.policies.methods import (

@@ -32,7 +32,8 @@ from packing_planner.evaluation.planning import plan_case  # noqa: E402
 from packing_planner.ros.remote import without_views  # noqa: E402
 from packing_planner.ros.client_tools import ClientSession, RosCliError, call_service, echo_topic, spec_request  # noqa: E402
 from packing_sim.case_spec import CaseSpec, build_case  # noqa: E402
-from packing_sim.config import ConfigError, PackingConfig  # noqa: E402
+from packing_sim.config import ConfigError  # noqa: E402
+from packing_planner.settings import PackingConfig
 from packing_sim.ros_config import flatten_config, unflatten_config  # noqa: E402
 
 ROOT = Path(__file__).resolve().parents[1]
@@ -47,7 +48,7 @@ NODE_PARAMETERS = {
 }
 IN_PROCESS_CONFIG = unflatten_config(
     {**flatten_config(PackingConfig()), "pool.sources": ["pybullet"], "pool.pybullet_random_urdfs": 0,
-     "pool.easy_min_bbox_fill": 2.0})
+     "pool.easy_min_bbox_fill": 2.0}, PackingConfig)
 SHAPES = {  # name -> mesh, sizes in metres
     "brick.stl": trimesh.creation.box(extents=(0.12, 0.08, 0.05)),
     "slab.stl": trimesh.creation.box(extents=(0.16, 0.10, 0.03)),
@@ -155,20 +156,33 @@ def test_config_flattens_to_one_parameter_per_field_and_back():
     assert {"box.resolution", "sim.position_tolerance", "heuristics.hm_resolution", "objective.alpha",
             "pool.sources", "orientations.yaw_interval", "top_k"} <= set(flat)
     assert flat["pool.sources"] == list(config.pool.sources)
-    assert unflatten_config(flat) == config
+    assert unflatten_config(flat, PackingConfig) == config
+
+
+def test_the_sim_node_config_reads_only_the_scene_sections_of_the_suite_file(tmp_path):
+    from packing_sim.config import SceneConfig, load_config
+
+    suite_file = tmp_path / "suite.yaml"
+    suite_file.write_text("box: {resolution: 100}\nheuristics: {hm_resolution: 50}\ntop_k: 5\n")
+    scene = load_config(suite_file, SceneConfig, partial=True)
+    assert scene == SceneConfig().replace(box=scene.box) and scene.box.resolution == 100
+    assert not hasattr(scene, "heuristics")
+    with pytest.raises(ConfigError, match="unknown key"):
+        load_config(suite_file, SceneConfig)  # strict: the planner's sections are not the scene's
 
 
 def test_parameter_overrides_change_single_fields_and_bad_ones_are_rejected():
-    config = unflatten_config({"box.resolution": 100, "objective.alpha": 1, "pool.excluded": ["ycb/011_banana"]})
+    config = unflatten_config({"box.resolution": 100, "objective.alpha": 1, "pool.excluded": ["ycb/011_banana"]},
+                              PackingConfig)
     assert config.box.resolution == 100 and config.box.length == PackingConfig().box.length
     assert config.objective.alpha == 1.0 and isinstance(config.objective.alpha, float)
     assert config.pool.excluded == ("ycb/011_banana",)
     with pytest.raises(ConfigError, match="unknown key"):
-        unflatten_config({"box.colour": "red"})
+        unflatten_config({"box.colour": "red"}, PackingConfig)
     with pytest.raises(ConfigError, match="must be a number"):
-        unflatten_config({"objective.alpha": "high"})
+        unflatten_config({"objective.alpha": "high"}, PackingConfig)
     with pytest.raises(ConfigError, match="not a section"):
-        unflatten_config({"top_k": 5, "top_k.inner": 1})
+        unflatten_config({"top_k": 5, "top_k.inner": 1}, PackingConfig)
 
 
 class FakeNode:

@@ -15,7 +15,9 @@ from packing_sim.config import BoxSpec
 from packing_sim.object_model import MeshError
 from packing_sim.mesh_sources import ObjectSourceError
 
-from packing_sim.config import ConfigError, PackingConfig, load_config
+from packing_sim.config import ConfigError
+
+from packing_planner.settings import PackingConfig, load_config
 from packing_planner.policies.methods import (
     BEST_HEURISTIC,
     PLACEMENTS,

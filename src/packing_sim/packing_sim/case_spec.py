@@ -16,7 +16,7 @@ from dataclasses import dataclass
 from pathlib import Path
 from typing import Any, Sequence
 
-from packing_sim.config import PackingConfig
+from packing_sim.config import SceneConfig
 from packing_sim.mesh_preprocess import analyse_mesh
 from packing_sim.mesh_sources import MeshSource
 from packing_sim.object_model import MeshError, ObjectInstance, ObjectModel
@@ -55,7 +55,7 @@ def case_spec_from_request(request: Any) -> CaseSpec:
 
 
 def build_case(
-    config: PackingConfig, spec: CaseSpec, workers: int = 1, progress: bool = False
+    config: SceneConfig, spec: CaseSpec, workers: int = 1, progress: bool = False
 ) -> tuple[list[ObjectInstance], list[str]]:
     """The physics-ready instances a spec names, and one message per mesh that was skipped.
 
@@ -85,7 +85,7 @@ def build_case(
 
 
 def physics_ready(
-    instances: Sequence[ObjectInstance], config: PackingConfig, workers: int = 1, progress: bool = False
+    instances: Sequence[ObjectInstance], config: SceneConfig, workers: int = 1, progress: bool = False
 ) -> list[ObjectInstance]:
     """The same instances with convex decompositions computed (or loaded from the cache)."""
     distinct = {instance.model.name: instance.model for instance in instances}
@@ -113,7 +113,7 @@ def check_case_spec(spec: CaseSpec) -> None:
 
 
 def _named_models(
-    config: PackingConfig, names: Sequence[str], workers: int, progress: bool
+    config: SceneConfig, names: Sequence[str], workers: int, progress: bool
 ) -> tuple[list[ObjectModel], list[str]]:
     """The pool models of `names`, in their order (repeats kept), and why any named one is unusable."""
     distinct = list(dict.fromkeys(names))
@@ -134,7 +134,7 @@ def _named_models(
 
 
 def _mesh_file_models(
-    config: PackingConfig, paths: Sequence[str], mesh_scale: float
+    config: SceneConfig, paths: Sequence[str], mesh_scale: float
 ) -> tuple[list[ObjectModel], list[str]]:
     """Models of the mesh files, in their order (repeats kept), and one message per unusable file."""
     distinct = list(dict.fromkeys(str(Path(path).expanduser()) for path in paths))

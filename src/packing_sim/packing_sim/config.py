@@ -1,4 +1,4 @@
-"""The suite's configuration: one YAML file loaded once into frozen dataclasses.
+"""The scene's configuration (box, physics, pool, cases) and the YAML loader the whole suite uses.
 
 `config/packing.yaml` mirrors the defaults below section by section; any key
 left out keeps its default. All lengths are metres and all angles radians. The
@@ -98,49 +98,6 @@ class ConfigError(ValueError):
 
 
 @dataclass(frozen=True)
-class OrientationConfig:
-    """Discrete search intervals of the placement orientation (Euler roll, pitch, yaw)."""
-
-    roll_pitch_interval: float = math.pi / 2
-    yaw_interval: float = math.pi / 2
-
-    def __post_init__(self) -> None:
-        for name in ("roll_pitch_interval", "yaw_interval"):
-            value = getattr(self, name)
-            steps = 2 * math.pi / value if value > 0 else 0
-            if value <= 0 or abs(steps - round(steps)) > 1e-6:
-                raise ConfigError(f"orientations.{name}={value} must divide 2*pi (e.g. pi/2, pi/4)")
-
-
-@dataclass(frozen=True)
-class ObjectiveWeights:
-    """J = alpha * compactness + beta * pyramidality + gamma * stability."""
-
-    alpha: float = 0.75
-    beta: float = 0.25
-    gamma: float = 0.25
-
-
-@dataclass(frozen=True)
-class HeightmapConfig:
-    """Object heightmap rendering."""
-
-    height_quantum: float = 0.001  # bottom heightmaps are floored to this step (m)
-
-
-@dataclass(frozen=True)
-class HeuristicConfig:
-    """Settings of the heuristic placement policies."""
-
-    hm_resolution: int = 100  # HM's own heightmap resolution (pixels along x)
-    hm_tie_break: float = 0.01  # bottom-left term, per metre of x + y, in m^3 units
-    stable_contact_tolerance: float = 0.002  # a bottom pixel within this of the support touches it
-    stable_max_candidates: int = 300  # Stable HM checks at most this many HM-ranked candidates
-    stable_min_support: int = 3  # contact pixels needed for a support polygon
-    stable_min_tilt: float = 0.2  # rad the object must tilt before its centre of mass leaves the support
-
-
-@dataclass(frozen=True)
 class CaseConfig:
     """How a packing case is drawn from an object set."""
 
@@ -151,24 +108,20 @@ class CaseConfig:
 
 
 @dataclass(frozen=True)
-class PackingConfig:
-    """Everything the engine, the benchmark and the nodes read."""
+class SceneConfig:
+    """What the simulator side reads: the box, physics, the object pool and how cases are drawn.
+
+    The planner's settings (orientations, objective, heightmaps, heuristics, top_k)
+    live with the planner: packing_planner.settings.PackingConfig extends this
+    with them, and config/packing.yaml holds both.
+    """
 
     box: BoxSpec = field(default_factory=BoxSpec)
     sim: SimConfig = field(default_factory=SimConfig)
     pool: PoolConfig = field(default_factory=PoolConfig)
-    orientations: OrientationConfig = field(default_factory=OrientationConfig)
-    objective: ObjectiveWeights = field(default_factory=ObjectiveWeights)
-    heightmaps: HeightmapConfig = field(default_factory=HeightmapConfig)
-    heuristics: HeuristicConfig = field(default_factory=HeuristicConfig)
     cases: CaseConfig = field(default_factory=CaseConfig)
-    top_k: int = 20  # the manager scores at most this many candidates (largest bbox volume)
 
-    def __post_init__(self) -> None:
-        if self.top_k < 1:
-            raise ConfigError(f"top_k={self.top_k} must be at least 1 (the candidates the manager chooses from)")
-
-    def replace(self, **sections: Any) -> "PackingConfig":
+    def replace(self, **sections: Any):
         """Copy with whole sections or fields replaced, e.g. replace(box=BoxSpec(resolution=100))."""
         return dataclasses.replace(self, **sections)
 
@@ -201,15 +154,24 @@ def _build(cls: type, values: Mapping[str, Any], where: str) -> Any:
         raise ConfigError(f"{where}: {err}") from err
 
 
-def config_from_dict(values: Mapping[str, Any]) -> PackingConfig:
-    """Build a PackingConfig from nested dicts (sections as in config/packing.yaml)."""
-    return _build(PackingConfig, values or {}, "config")
+def config_from_dict(values: Mapping[str, Any], config_type: type = SceneConfig, partial: bool = False) -> Any:
+    """Build a `config_type` from nested dicts (sections as in config/packing.yaml).
+
+    `partial` ignores top-level sections that `config_type` does not have (the
+    sim node reads the suite's file but only its own sections); otherwise an
+    unknown key is a ConfigError.
+    """
+    values = values or {}
+    if partial and isinstance(values, Mapping):
+        known = {f.name for f in dataclasses.fields(config_type)}
+        values = {key: value for key, value in values.items() if key in known}
+    return _build(config_type, values, "config")
 
 
-def load_config(path: str | Path | None = None) -> PackingConfig:
-    """Load a YAML file (None: the built-in defaults, identical to config/packing.yaml)."""
+def load_config(path: str | Path | None = None, config_type: type = SceneConfig, partial: bool = False) -> Any:
+    """Load a YAML file into a `config_type` (None: the built-in defaults, identical to config/packing.yaml)."""
     if path is None:
-        return PackingConfig()
+        return config_type()
     path = Path(path)
     try:
         values = yaml.safe_load(path.read_text())
@@ -217,9 +179,9 @@ def load_config(path: str | Path | None = None) -> PackingConfig:
         raise ConfigError(f"cannot read config file {path}: {err}") from err
     except yaml.YAMLError as err:
         raise ConfigError(f"config file {path} is not valid YAML: {err}") from err
-    return config_from_dict(values or {})
+    return config_from_dict(values or {}, config_type, partial)
 
 
-def config_to_dict(config: PackingConfig) -> dict[str, Any]:
+def config_to_dict(config: SceneConfig) -> dict[str, Any]:
     """Plain nested dict of a config (for JSON outputs)."""
     return dataclasses.asdict(config)

@@ -36,7 +36,7 @@ from typing import Sequence
 import numpy as np
 from tqdm import tqdm
 
-from packing_sim.config import BoxSpec, CaseConfig, PackingConfig, PoolConfig
+from packing_sim.config import BoxSpec, CaseConfig, SceneConfig, PoolConfig
 from packing_sim.convex_decomposition import collision_file, process_context
 from packing_sim.mesh_preprocess import analyse_mesh, cached_analysis
 from packing_sim.mesh_sources import (
@@ -100,7 +100,7 @@ def _unknown_name_message(name: str, known: Sequence[str]) -> str:
 
 
 def load_pool(
-    config: PackingConfig,
+    config: SceneConfig,
     objects_dir: str | Path | None = None,
     mesh_scale: float = 1.0,
     workers: int = 1,
@@ -147,7 +147,7 @@ def load_pool(
 
 
 def _with_random_urdfs(
-    candidates: Sequence[MeshSource], config: PackingConfig, workers: int, progress: bool, cache: Path
+    candidates: Sequence[MeshSource], config: SceneConfig, workers: int, progress: bool, cache: Path
 ) -> tuple[list[MeshSource], dict[str, ObjectModel | str]]:
     """Analyse the fixed sources and random_urdfs in numeric order until enough of those pass."""
     wanted = config.pool.pybullet_random_urdfs
@@ -193,7 +193,7 @@ def _kept(result: ObjectModel | str, pool: PoolConfig) -> bool:
 
 
 def _analyse_all(
-    sources: Sequence[MeshSource], config: PackingConfig, workers: int, progress: bool, cache: Path
+    sources: Sequence[MeshSource], config: SceneConfig, workers: int, progress: bool, cache: Path
 ) -> list[tuple[str, ObjectModel | str]]:
     """(name, model or error message) per source, cache hits first, the rest in workers."""
     results: list[tuple[str, ObjectModel | str]] = []
@@ -233,7 +233,7 @@ def _analysed_or_error(source: MeshSource, pool: PoolConfig, box: BoxSpec, cache
 
 
 def with_collision(
-    models: Sequence[ObjectModel], config: PackingConfig, workers: int = 1, progress: bool = False
+    models: Sequence[ObjectModel], config: SceneConfig, workers: int = 1, progress: bool = False
 ) -> list[ObjectModel]:
     """Copies of `models` with `collision_path` set (decompositions computed or loaded from the cache)."""
     cache = cache_dir()

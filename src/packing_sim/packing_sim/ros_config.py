@@ -1,6 +1,6 @@
-"""The PackingConfig as ROS parameters: one flattened parameter per config field.
+"""A node's config as ROS parameters: one flattened parameter per config field.
 
-Every node declares `config_file` (a PackingConfig YAML such as
+Every node declares `config_file` (the suite's YAML such as
 config/packing.yaml; empty: the built-in defaults) and then each config field
 under its dotted name (`box.resolution`, `sim.position_tolerance`,
 `objective.alpha`, `top_k`, ...) with the file's value as default, so
@@ -13,12 +13,12 @@ import array
 import dataclasses
 from typing import Any, Mapping
 
-from packing_sim.config import ConfigError, PackingConfig, config_from_dict, load_config
+from packing_sim.config import ConfigError, SceneConfig, config_from_dict, load_config
 
 CONFIG_FILE_PARAMETER = "config_file"
 
 
-def flatten_config(config: PackingConfig) -> dict[str, Any]:
+def flatten_config(config: SceneConfig) -> dict[str, Any]:
     """{dotted field name: value} of every config field; tuples become lists (ROS arrays)."""
     flat: dict[str, Any] = {}
 
@@ -35,8 +35,8 @@ def flatten_config(config: PackingConfig) -> dict[str, Any]:
     return flat
 
 
-def unflatten_config(values: Mapping[str, Any]) -> PackingConfig:
-    """The PackingConfig of {dotted field name: value}; missing fields keep their defaults.
+def unflatten_config(values: Mapping[str, Any], config_type: type = SceneConfig) -> Any:
+    """The `config_type` of {dotted field name: value}; missing fields keep their defaults.
 
     Raises ConfigError for an unknown name or a value of the wrong kind.
     """
@@ -49,11 +49,14 @@ def unflatten_config(values: Mapping[str, Any]) -> PackingConfig:
             if not isinstance(target, dict):
                 raise ConfigError(f"parameter {name!r}: {section!r} is a field, not a section")
         target[key] = list(value) if isinstance(value, (list, tuple, array.array)) else value
-    return config_from_dict(nested)
+    return config_from_dict(nested, config_type)
 
 
-def declare_config_parameters(node: Any) -> PackingConfig:
-    """Declare `config_file` and every config field on an rclpy node; the resulting config.
+def declare_config_parameters(node: Any, config_type: type, partial: bool = False) -> Any:
+    """Declare `config_file` and every field of `config_type` on an rclpy node; the resulting config.
+
+    `partial`: the file may hold sections of other nodes (the sim node reads only
+    the scene's); they are neither declared nor checked here.
 
     Raises ConfigError when the file or an overridden value is malformed.
     """
@@ -63,22 +66,22 @@ def declare_config_parameters(node: Any) -> PackingConfig:
         CONFIG_FILE_PARAMETER,
         "",
         ParameterDescriptor(
-            description="PackingConfig YAML (e.g. config/packing.yaml); empty: built-in defaults. "
+            description="suite config YAML (e.g. config/packing.yaml); empty: built-in defaults. "
             "Each field is also a parameter of its own (box.resolution, objective.alpha, ...)",
             read_only=True,
         ),
     ).value
-    base = load_config(config_file or None)
+    base = load_config(config_file or None, config_type, partial)
     values = {}
     for name, default in flatten_config(base).items():
         descriptor = ParameterDescriptor(
-            description=f"PackingConfig field {name} (metres, radians, seconds); default from "
+            description=f"config field {name} (metres, radians, seconds); default from "
             f"{config_file or 'the built-in defaults'}",
             read_only=True,
             dynamic_typing=True,
         )
         values[name] = node.declare_parameter(name, default, descriptor).value
-    return unflatten_config(values)
+    return unflatten_config(values, config_type)
 
 
 def declare_node_parameter(node: Any, name: str, default: Any, description: str) -> Any:

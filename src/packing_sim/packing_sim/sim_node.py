@@ -12,7 +12,7 @@ Topics (transient local, depth 1: a late subscriber gets the latest message)
   /packing/box_heightmap    sensor_msgs/Image 32FC1, metres, after every reset and placement
   /packing/object_catalog   packing_msgs/ObjectCatalog with the views, after every reset
 Parameters
-  config_file and every PackingConfig field (see packing_sim.ros_config);
+  config_file and every SceneConfig field (see packing_sim.ros_config);
   workers: processes for mesh preprocessing on a cold cache.
 Poses are box-frame poses (origin at the inner bottom corner, z up) of each
 object's canonical origin.
@@ -41,7 +41,7 @@ from packing_msgs_py import (
 )
 from packing_sim.case_spec import CaseSpec, CaseSpecError, build_case, case_spec_from_request
 from packing_sim.node_runner import run_node, service_callback
-from packing_sim.config import ConfigError, PackingConfig
+from packing_sim.config import ConfigError, SceneConfig
 from packing_sim.mesh_sources import ObjectSourceError
 from packing_sim.object_model import MeshError, ObjectInstance
 from packing_sim.object_views import ObjectHeightmapError, square_principal_views
@@ -83,7 +83,7 @@ def object_views_message(instance: ObjectInstance, pixel_size: float, with_views
 class PackingScene:
     """The ROS-free work of sim_node: build cases, reset the world, apply placements."""
 
-    def __init__(self, config: PackingConfig, workers: int = 1) -> None:
+    def __init__(self, config: SceneConfig, workers: int = 1) -> None:
         self.config = config
         self.workers = workers
         self.scene: Scene | None = None
@@ -128,7 +128,7 @@ class SimNode(Node):
 
     def __init__(self) -> None:
         super().__init__("sim_node")
-        self.config = declare_config_parameters(self)
+        self.config = declare_config_parameters(self, SceneConfig, partial=True)
         workers = declare_node_parameter(self, "workers", 1, "processes for mesh preprocessing on a cold cache")
         self.scene = PackingScene(self.config, workers)
         self.scene_generation = 0  # counts resets, so a late catalog of an old scene is not published

@@ -25,7 +25,8 @@ from typing import Any, Sequence
 from tqdm import tqdm
 
 from packing_msgs_py.plan import PackingPlan
-from packing_sim.config import PackingConfig, config_to_dict
+from packing_sim.config import config_to_dict
+from packing_planner.settings import PackingConfig
 from packing_sim.object_model import ObjectInstance, ObjectModel
 from packing_sim.simulator import PackingSimulator
 

@@ -8,7 +8,7 @@ from packing_sim.case_spec import physics_ready
 from packing_sim.object_model import ObjectInstance, ObjectModel
 from packing_sim.object_sets import ObjectPool, draw_case, load_pool
 
-from packing_sim.config import PackingConfig
+from packing_planner.settings import PackingConfig
 
 
 def load_set(

@@ -25,7 +25,7 @@ from typing import Callable, Protocol, Sequence
 import numpy as np
 
 from packing_msgs_py.plan import EpisodeMetrics, PackingPlan, PlannedPlacement
-from packing_sim.config import PackingConfig
+from packing_planner.settings import PackingConfig
 from packing_sim.object_model import MeshError, ObjectInstance
 from packing_sim.simulator import PlacementOutcome, SimulationError
 

@@ -20,7 +20,7 @@ from packing_sim.object_model import ObjectInstance
 from packing_sim.simulator import PackingSimulator
 
 from packing_planner.evaluation.cases import physics_ready
-from packing_sim.config import PackingConfig
+from packing_planner.settings import PackingConfig
 from packing_planner.evaluation.episode import PolicyPlacer, case_heightmaps, run_episode
 from packing_planner.geometry.bottom_levels import bottom_levels
 from packing_planner.geometry.landing import landing_height_map, landing_height_maps

@@ -7,7 +7,9 @@ from typing import Sequence
 
 import numpy as np
 
-from packing_sim.config import BoxSpec, ObjectiveWeights, PackingConfig
+from packing_sim.config import BoxSpec
+
+from packing_planner.settings import ObjectiveWeights, PackingConfig
 
 
 def compactness(total_volume: float, box_heightmap: np.ndarray, box: BoxSpec) -> float:

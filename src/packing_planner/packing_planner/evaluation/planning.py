@@ -11,7 +11,7 @@ import numpy as np
 from packing_sim.object_model import ObjectInstance
 from packing_sim.simulator import PackingSimulator
 
-from packing_sim.config import PackingConfig
+from packing_planner.settings import PackingConfig
 from packing_planner.evaluation.episode import PolicyPlacer, case_heightmaps, run_episode
 from packing_planner.policies.methods import make_method
 from packing_msgs_py.plan import PackingPlan, PlannedPlacement

@@ -9,7 +9,7 @@ from __future__ import annotations
 
 from dataclasses import dataclass
 
-from packing_sim.config import PackingConfig
+from packing_planner.settings import PackingConfig
 
 from packing_planner.evaluation.metrics import ObjectiveTerms, objective_terms
 from packing_planner.policies.state import PackingState

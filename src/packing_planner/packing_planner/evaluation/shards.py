@@ -15,7 +15,9 @@ from __future__ import annotations
 from pathlib import Path
 from typing import Any, Sequence
 
-from packing_sim.config import PackingConfig, config_to_dict
+from packing_sim.config import config_to_dict
+
+from packing_planner.settings import PackingConfig
 from packing_sim.mesh_cache import cache_key, read_json, write_json
 from packing_sim.object_model import ObjectModel
 

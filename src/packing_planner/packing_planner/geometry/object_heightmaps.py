@@ -18,7 +18,7 @@ from typing import Sequence
 import numpy as np
 import trimesh
 
-from packing_sim.config import PackingConfig
+from packing_planner.settings import PackingConfig
 from packing_planner.geometry.bottom_levels import BottomLevels, bottom_levels
 from packing_planner.geometry.orientations import Orientation, orientation_set
 from packing_sim.object_model import ObjectInstance

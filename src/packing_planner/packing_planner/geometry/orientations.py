@@ -14,7 +14,7 @@ from dataclasses import dataclass
 import numpy as np
 from scipy.spatial.transform import Rotation
 
-from packing_sim.config import OrientationConfig
+from packing_planner.settings import OrientationConfig
 
 _SAME_ROTATION_TOLERANCE = 1e-6  # max abs difference of matrix entries
 _SNAP_TOLERANCE = 1e-12  # entries this close to 0 or +-1 become exact

@@ -15,7 +15,7 @@ from dataclasses import dataclass
 from pathlib import Path
 from typing import Any, Callable, Generic, Mapping, TypeVar
 
-from packing_sim.config import PackingConfig
+from packing_planner.settings import PackingConfig
 from packing_planner.policies.base import PlacementPolicy, SequencePolicy
 from packing_planner.policies.placement import (
     HeightmapMinimization,

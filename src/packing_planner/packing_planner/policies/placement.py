@@ -6,7 +6,9 @@ from typing import Sequence
 
 import numpy as np
 
-from packing_sim.config import BoxSpec, HeuristicConfig
+from packing_sim.config import BoxSpec
+
+from packing_planner.settings import HeuristicConfig
 from packing_planner.geometry.landing import footprint_corner
 from packing_planner.geometry.object_heightmaps import OrientedHeightmaps
 from packing_planner.policies.base import PlacementCandidates, PlacementChoice

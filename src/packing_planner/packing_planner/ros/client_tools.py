@@ -207,7 +207,7 @@ def bench_ros(config_file: str | None, spec: CaseSpec, method: str, repeats: int
 
     from packing_msgs.srv import PlanPacking
     from packing_sim.case_spec import build_case
-    from packing_sim.config import load_config
+    from packing_planner.settings import load_config
 
     from packing_planner.ros.bringup import Bringup
     from packing_planner.evaluation.planning import plan_case

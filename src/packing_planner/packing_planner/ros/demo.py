@@ -16,7 +16,7 @@ from typing import Any, TextIO
 
 from packing_msgs_py.plan import PackingPlan
 from packing_sim.case_spec import CaseSpec, build_case
-from packing_sim.config import PackingConfig, load_config
+from packing_planner.settings import PackingConfig, load_config
 
 from packing_planner.ros.bringup import Bringup
 from packing_planner.policies.methods import BEST_HEURISTIC

@@ -48,7 +48,8 @@ from packing_msgs_py import (
 from packing_msgs_py.plan import PackingPlan, PlannedPlacement
 from packing_sim.case_spec import CaseSpec, CaseSpecError, case_spec_from_request, check_case_spec
 from packing_sim.node_runner import failed_response, run_node, service_callback
-from packing_sim.config import BoxSpec, ConfigError, PackingConfig
+from packing_sim.config import BoxSpec, ConfigError
+from packing_planner.settings import PackingConfig
 from packing_sim.object_model import ObjectInstance
 from packing_sim.ros_config import declare_config_parameters, declare_node_parameter
 
@@ -161,7 +162,7 @@ class ManagerNode(Node):
 
     def __init__(self) -> None:
         super().__init__("manager_node")
-        self.config: PackingConfig = declare_config_parameters(self)
+        self.config: PackingConfig = declare_config_parameters(self, PackingConfig)
         self.sequence_name = declare_node_parameter(
             self, "sequence_policy", "bbox", f"select_object's sequence policy: {', '.join(SEQUENCES)}"
         )

@@ -24,7 +24,8 @@ from rclpy.node import Node
 
 from packing_msgs_py import MessageValidationError, image_to_heightmap, pose_to_msg
 from packing_sim.node_runner import run_node, service_callback
-from packing_sim.config import ConfigError, PackingConfig
+from packing_sim.config import ConfigError
+from packing_planner.settings import PackingConfig
 from packing_sim.object_model import ObjectInstance
 from packing_sim.object_views import ObjectHeightmapError
 from packing_sim.ros_config import declare_config_parameters, declare_node_parameter
@@ -122,7 +123,7 @@ class WorkerNode(Node):
 
     def __init__(self) -> None:
         super().__init__("worker_node")
-        config = declare_config_parameters(self)
+        config = declare_config_parameters(self, PackingConfig)
         policy = declare_node_parameter(
             self, "placement_policy", "hm", f"placement policy when a request names none: {', '.join(PLACEMENTS)}"
         )

@@ -1,0 +1,82 @@
+"""The planner's settings, and the whole suite's config: the scene's sections plus these.
+
+config/packing.yaml mirrors PackingConfig section by section; any key left out
+keeps its default. Lengths in metres, angles in radians.
+"""
+from __future__ import annotations
+
+import math
+from dataclasses import dataclass, field
+from pathlib import Path
+from typing import Any, Mapping
+
+from packing_sim import config as scene_config
+from packing_sim.config import ConfigError, SceneConfig
+
+
+@dataclass(frozen=True)
+class OrientationConfig:
+    """Discrete search intervals of the placement orientation (Euler roll, pitch, yaw)."""
+
+    roll_pitch_interval: float = math.pi / 2
+    yaw_interval: float = math.pi / 2
+
+    def __post_init__(self) -> None:
+        for name in ("roll_pitch_interval", "yaw_interval"):
+            value = getattr(self, name)
+            steps = 2 * math.pi / value if value > 0 else 0
+            if value <= 0 or abs(steps - round(steps)) > 1e-6:
+                raise ConfigError(f"orientations.{name}={value} must divide 2*pi (e.g. pi/2, pi/4)")
+
+
+@dataclass(frozen=True)
+class ObjectiveWeights:
+    """J = alpha * compactness + beta * pyramidality + gamma * stability."""
+
+    alpha: float = 0.75
+    beta: float = 0.25
+    gamma: float = 0.25
+
+
+@dataclass(frozen=True)
+class HeightmapConfig:
+    """Object heightmap rendering."""
+
+    height_quantum: float = 0.001  # bottom heightmaps are floored to this step (m)
+
+
+@dataclass(frozen=True)
+class HeuristicConfig:
+    """Settings of the heuristic placement policies."""
+
+    hm_resolution: int = 100  # HM's own heightmap resolution (pixels along x)
+    hm_tie_break: float = 0.01  # bottom-left term, per metre of x + y, in m^3 units
+    stable_contact_tolerance: float = 0.002  # a bottom pixel within this of the support touches it
+    stable_max_candidates: int = 300  # Stable HM checks at most this many HM-ranked candidates
+    stable_min_support: int = 3  # contact pixels needed for a support polygon
+    stable_min_tilt: float = 0.2  # rad the object must tilt before its centre of mass leaves the support
+
+
+@dataclass(frozen=True)
+class PackingConfig(SceneConfig):
+    """Everything the engine, the benchmark and the planner nodes read."""
+
+    orientations: OrientationConfig = field(default_factory=OrientationConfig)
+    objective: ObjectiveWeights = field(default_factory=ObjectiveWeights)
+    heightmaps: HeightmapConfig = field(default_factory=HeightmapConfig)
+    heuristics: HeuristicConfig = field(default_factory=HeuristicConfig)
+    top_k: int = 20  # the manager scores at most this many candidates (largest bbox volume)
+
+    def __post_init__(self) -> None:
+        if self.top_k < 1:
+            raise ConfigError(f"top_k={self.top_k} must be at least 1 (the candidates the manager chooses from)")
+
+
+def config_from_dict(values: Mapping[str, Any]) -> PackingConfig:
+    """Build a PackingConfig from nested dicts (sections as in config/packing.yaml)."""
+    return scene_config.config_from_dict(values, PackingConfig)
+
+
+def load_config(path: str | Path | None = None) -> PackingConfig:
+    """Load a YAML file (None: the built-in defaults, identical to config/packing.yaml)."""
+    return scene_config.load_config(path, PackingConfig)
