@@ -23,6 +23,19 @@ def rebuild(levels) -> np.ndarray:
     return bottom
 
 
+def eq1_landing(box_heightmap: np.ndarray, bottom: np.ndarray) -> np.ndarray:
+    """Eq. 1 by brute force: per footprint pixel, the box shifted under it less its bottom height."""
+    (rows, cols), (foot_rows, foot_cols) = box_heightmap.shape, bottom.shape
+    valid_rows, valid_cols = rows - foot_rows + 1, cols - foot_cols + 1
+    inside = np.full((valid_rows, valid_cols), -np.inf, np.float32)
+    for s, t in zip(*np.nonzero(np.isfinite(bottom))):
+        inside = np.maximum(inside, box_heightmap[s : s + valid_rows, t : t + valid_cols] - bottom[s, t])
+    landing = np.full(box_heightmap.shape, np.nan, np.float32)
+    first_row, first_col = foot_rows // 2, foot_cols // 2  # centre of a footprint at corner (0, 0)
+    landing[first_row : first_row + valid_rows, first_col : first_col + valid_cols] = inside
+    return landing
+
+
 def test_a_flat_bottom_with_a_rim_is_one_rectangle_plus_residuals():
     bottom = np.full((30, 40), 0.004, np.float32)
     bottom[2:-2, 3:-3] = 0.0
@@ -31,8 +44,12 @@ def test_a_flat_bottom_with_a_rim_is_one_rectangle_plus_residuals():
     assert [part.level for part in levels.parts] == [0.0, pytest.approx(0.004)]
     flat, rim = levels.parts
     assert flat.rectangles == ((2, 3, 26, 34),) and flat.mask is None
-    assert rim.rectangles and rim.mask is not None  # the rim's wide top rows stack, its sides do not
+    assert rim.rectangles and rim.mask is not None  # the rim's sides stack, its top and bottom rows do not
     np.testing.assert_array_equal(rebuild(levels), bottom)
+    rng = np.random.default_rng(5)
+    spiky = np.zeros((60, 70), np.float32)
+    spiky[rng.integers(0, 60, 30), rng.integers(0, 70, 30)] = rng.uniform(0, 0.01, 30)
+    np.testing.assert_array_equal(landing_height_map(spiky, levels), eq1_landing(spiky, bottom))
 
 
 @settings(max_examples=60, deadline=None, derandomize=True)
@@ -46,9 +63,9 @@ def test_the_parts_rebuild_every_bottom_exactly(quanta):
     bottom[np.isfinite(bottom)] -= bottom[np.isfinite(bottom)].min()
     levels = bottom_levels(bottom)
     np.testing.assert_array_equal(rebuild(levels), bottom)
-    # the split gives the same landing heights as the plain array
+    # the kernel on the split gives Eq. 1's landing heights
     box = np.random.default_rng(quanta.size).uniform(0, 0.05, (40, 40)).astype(np.float32)
-    np.testing.assert_array_equal(landing_height_map(box, levels), landing_height_map(box, bottom))
+    np.testing.assert_array_equal(landing_height_map(box, levels), eq1_landing(box, bottom))
 
 
 @pytest.mark.parametrize(

@@ -75,9 +75,25 @@ def test_pyramidality_keeps_its_units_on_a_downsampled_heightmap():
     assert pyramidality(volume, downsample_max(heightmap, 4), BOX) == pytest.approx(1.0, rel=1e-6)
 
 
+def test_metrics_on_a_box_longer_than_it_is_wide():
+    """A 40 x 20 cm box (200 x 100 px) holding one 20 x 8 x 10 cm block, written by hand."""
+    box = BoxSpec(length=0.40, width=0.20, height=0.30, resolution=200)
+    heightmap = np.zeros(box.shape, np.float32)
+    heightmap[:100, :40] = 0.10
+    volume = 0.20 * 0.08 * 0.10
+    assert compactness(volume, heightmap, box) == pytest.approx(volume / (0.40 * 0.20 * 0.10), rel=1e-6)
+    assert pyramidality(volume, heightmap, box) == pytest.approx(1.0, rel=1e-6)
+    assert pyramidality(volume, downsample_max(heightmap, 4), box) == pytest.approx(1.0, rel=1e-6)
+    heightmap[:100, 40:] = 0.05  # 5 cm over a hollow beside it: 1.2 L more under the heightmap
+    assert pyramidality(volume, heightmap, box) == pytest.approx(0.0016 / 0.0028, rel=1e-6)
+
+
 def test_objective_weights_the_three_terms():
-    weights = ObjectiveWeights(alpha=0.75, beta=0.25, gamma=0.25)
-    assert objective(0.4, 0.8, 1.0, weights) == pytest.approx(0.75 * 0.4 + 0.25 * 0.8 + 0.25)
+    weights = ObjectiveWeights(alpha=0.5, beta=0.3, gamma=0.2)
+    assert objective(1.0, 0.0, 0.0, weights) == pytest.approx(0.5)
+    assert objective(0.0, 1.0, 0.0, weights) == pytest.approx(0.3)
+    assert objective(0.0, 0.0, 1.0, weights) == pytest.approx(0.2)
+    assert objective(0.4, 0.8, 1.0, weights) == pytest.approx(0.5 * 0.4 + 0.3 * 0.8 + 0.2)
     assert objective(0.0, 0.0, 0.0, weights) == 0.0
 
 

@@ -22,6 +22,7 @@ import math
 
 from packing_planner.policies.static_stability import is_statically_stable, tipping_angle
 from packing_sim.config import BoxSpec
+from packing_sim.object_model import ObjectInstance
 
 BOX = BoxSpec()
 PX = BOX.pixel_size
@@ -75,6 +76,93 @@ def test_hm_prefers_the_orientation_that_fills_a_slot():
     assert choice.z == 0.0
 
 
+SMALL_BOX = BoxSpec(length=0.10, width=0.10, height=0.08, resolution=50)  # 50 x 50 px of 2 mm
+
+
+def random_object(rng: np.random.Generator, index: int) -> OrientedHeightmaps:
+    """An irregular object: stepped bottom, uneven top above it, corners cut off the footprint."""
+    rows, cols = (int(n) for n in rng.integers(4, 13, size=2))
+    bottom = rng.integers(0, 7, (rows, cols)) * 0.001
+    bottom[0, 0] = bottom[-1, -1] = np.inf
+    bottom -= bottom[np.isfinite(bottom)].min()
+    top = np.where(np.isfinite(bottom), bottom + rng.integers(5, 30, (rows, cols)) * 0.001, 0.0)
+    return OrientedHeightmaps(
+        ORIENTATIONS[index], top.astype(np.float32), bottom.astype(np.float32), np.zeros(3), np.zeros(3)
+    )
+
+
+def brute_force_hm_scores(box_heightmap, objects, box, tie_break):
+    """HM's score of every legal (orientation, corner), each placement made pixel by pixel.
+
+    Score: sum of the heightmap after placement + tie_break * (x + y + top) of the centre (m).
+    """
+    scores, heights = {}, {}
+    for index, oriented in enumerate(objects):
+        (h, w), footprint = oriented.bottom.shape, oriented.footprint
+        for i in range(box_heightmap.shape[0] - h + 1):
+            for j in range(box_heightmap.shape[1] - w + 1):
+                under = box_heightmap[i : i + h, j : j + w][footprint].astype(np.float64)
+                z = float(np.max(under - oriented.bottom[footprint]))
+                if z + oriented.height > box.height + 1e-9:
+                    continue
+                new_heights = np.maximum(under, z + oriented.top[footprint])
+                after_sum = float(box_heightmap.sum(dtype=np.float64) - under.sum() + new_heights.sum())
+                x, y = (i + h // 2 + 0.5) * box.pixel_size, (j + w // 2 + 0.5) * box.pixel_size
+                scores[index, i, j] = after_sum + tie_break * (x + y + z + oriented.height)
+                heights[index, i, j] = z
+    return scores, heights
+
+
+@pytest.mark.parametrize("tie_break", [0.0, 0.01])
+def test_hm_choice_minimises_the_brute_force_heightmap_sum(tie_break):
+    rng = np.random.default_rng(42)
+    policy = HeightmapMinimization(SMALL_BOX, HeuristicConfig(hm_resolution=50, hm_tie_break=tie_break))
+    for _ in range(3):
+        box_heightmap = np.zeros(SMALL_BOX.shape, np.float32)
+        for _ in range(6):
+            row, col = rng.integers(0, 45, size=2)
+            height, width = rng.integers(3, 20, size=2)
+            box_heightmap[row : row + height, col : col + width] = rng.uniform(0, 0.05)
+        box_heightmap[rng.integers(0, 50, 20), rng.integers(0, 50, 20)] = 0.07  # pins nearly at the lid
+        objects = [random_object(rng, index) for index in range(3)]
+        scores, heights = brute_force_hm_scores(box_heightmap, objects, SMALL_BOX, tie_break)
+        choice = policy.choose(box_heightmap, objects)
+        index = next(k for k, oriented in enumerate(objects) if oriented is choice.heightmaps)
+        key = (index, *footprint_corner(choice.row, choice.col, choice.heightmaps.bottom.shape))
+        assert key in scores, "HM chose an illegal placement"
+        assert scores[key] <= min(scores.values()) + 1e-4
+        assert choice.z == pytest.approx(heights[key], abs=1e-7)
+
+
+def test_hm_breaks_ties_by_low_top_then_bottom_left():
+    """Every hole-free placement of a cuboid adds the same sum; the tie-break picks among them.
+
+    A 5 cm block covers x 0-2 cm, y 0-6 cm. Tie-break terms (x + y + top of the centre, m):
+    on the block at corner (0, 0): 0.011 + 0.011 + 0.09 = 0.112; on the floor at corner
+    (10, 0): 0.031 + 0.011 + 0.04 = 0.082 (the best); on the floor at (0, 30): 0.122.
+    """
+    box = empty_box()
+    box[:10, :30] = 0.05
+    oriented = cuboid(10, 10, 0.04)
+    choice = HeightmapMinimization(BOX, HeuristicConfig(hm_resolution=200)).choose(box, [oriented])
+    assert footprint_corner(choice.row, choice.col, (10, 10)) == (10, 0)
+    assert choice.z == 0.0
+
+
+@pytest.mark.parametrize("resolution", [200, 100, 50])
+def test_hm_tie_break_weighs_distance_and_height_in_metres_at_every_resolution(resolution):
+    """A 3 cm shelf over x 0-4 cm; both placements add the same sum. Tie-break x + y + top (m):
+    on the shelf at corner (0, 0) 0.022 + 0.07 at 200 px (0.020 + 0.07 at 100, 0.024 + 0.07 at 50),
+    on the floor at corner (20, 0) 0.062 + 0.04 (0.060 + 0.04, 0.064 + 0.04): the shelf wins.
+    """
+    box = empty_box()
+    box[:20, :] = 0.03
+    policy = HeightmapMinimization(BOX, HeuristicConfig(hm_resolution=resolution))
+    choice = policy.choose(box, [cuboid(10, 10, 0.04)])
+    assert footprint_corner(choice.row, choice.col, (10, 10)) == (0, 0)
+    assert choice.z == pytest.approx(0.03)
+
+
 def test_no_legal_placement_when_the_object_is_taller_than_the_free_height():
     box = np.full(BOX.shape, 0.25, np.float32)
     tall = cuboid(20, 20, 0.06)
@@ -89,6 +177,20 @@ def test_no_legal_placement_when_the_object_is_taller_than_the_free_height():
     random = RandomPlacement(BOX, seed=1)
     assert random.choose(box, [tall]).z == pytest.approx(0.25)
     assert random.choose(box, [cuboid(20, 20, BOX.height + 0.01), cuboid(20, 201, 0.05)]) is None
+
+
+def test_an_object_exactly_as_tall_as_the_box_fits_an_empty_box():
+    box = BoxSpec(height=0.25)  # exact in float32, as heightmaps are
+    exact_fit = cuboid(20, 20, 0.25)
+    for policy in (
+        HeightmapMinimization(box, HeuristicConfig()),
+        StableHeightmapMinimization(box, HeuristicConfig()),
+        PackItPlacement(box),
+        RandomLegalPlacement(box, seed=1),
+        RandomPlacement(box, seed=1),
+    ):
+        choice = policy.choose(empty_box(), [exact_fit])
+        assert choice is not None and choice.z == 0.0, policy.name
 
 
 def test_random_legal_placements_are_always_legal():
@@ -149,8 +251,35 @@ def test_support_polygon_test_on_a_pillar():
     assert is_statically_stable(box, plate, centred, 0.10, PX, 0.003, 3)
     assert not is_statically_stable(box, plate, off, 0.10, PX, 0.003, 3)
     # margin 19 mm (pillar half-width 20 mm minus half a pixel) at a centre of mass 5 mm up
-    assert tipping_angle(box, plate, centred, 0.10, PX, 0.003, 3) == pytest.approx(math.atan2(0.019, 0.005), abs=0.02)
+    angle = tipping_angle(box, plate, centred, 0.10, PX, 0.003, 3)
+    assert angle == pytest.approx(math.atan2(0.019, 0.005), abs=1e-6)
     assert not is_statically_stable(box, plate, centred, 0.10, PX, 0.003, 3, min_tilt=1.4)
+
+
+def test_three_contact_pixels_are_a_support_polygon_when_three_are_required():
+    box = empty_box()
+    box[5, 5] = box[5, 35] = box[35, 20] = 0.05  # three pins under a 40 x 40 px plate at corner (0, 0)
+    plate = cuboid(40, 40, 0.01)
+    # the centre of mass (20, 20) px is nearest the edge from pin (5.5, 5.5) to pin (35.5, 20.5)
+    margin = (30 * 14.5 - 15 * 14.5) / math.hypot(30, 15) * PX
+    angle = tipping_angle(box, plate, (0, 0), 0.05, PX, 0.002, 3)
+    assert angle == pytest.approx(math.atan2(margin, 0.005), abs=1e-6)
+    assert tipping_angle(box, plate, (0, 0), 0.05, PX, 0.002, 4) == -math.inf
+
+
+def test_tilt_is_measured_from_the_contacts_not_from_the_lowest_point():
+    """A plate 5 cm above its lowest point (a thin fin at one end) rests on a block; the fin hangs free."""
+    top = np.full((100, 40), 0.06, np.float32)
+    bottom = np.full((100, 40), 0.05, np.float32)
+    bottom[:5] = 0.0  # the fin
+    plate = OrientedHeightmaps(ORIENTATIONS[0], top, bottom, np.zeros(3), np.array([0.1, 0.04, 0.055]))
+    box = empty_box()
+    box[5:105, :40] = 0.08  # the block under the plate, not under the fin
+    z = float(np.float32(0.08) - np.float32(0.05))
+    # contacts: plate rows 5-99, centres x 11-199 mm, y 1-79 mm; the centre of mass (100, 40) mm is
+    # 39 mm inside and 5 mm above them
+    angle = tipping_angle(box, plate, (0, 0), z, PX, 0.002, 3)
+    assert angle == pytest.approx(math.atan2(0.039, 0.005), abs=1e-6)
 
 
 def t_shaped_plate() -> OrientedHeightmaps:
@@ -184,6 +313,35 @@ def test_stable_hm_rests_the_plate_on_a_block():
     assert corner[0] + 99 >= 150 and corner[1] + 39 >= 150  # the plate reaches over the block
 
 
+def test_stable_hm_skips_a_placement_that_tips_before_the_minimum_tilt():
+    """A 2 x 2 x 10 cm stick: standing in a 2 x 2 cm pit fills it (HM's choice) but tips at
+    atan(9 mm / 5 cm) = 0.18 rad < 0.2 rad; lying on the 10 cm fill beside it tips at 0.73 rad.
+    """
+    box = np.full(BOX.shape, 0.10, np.float32)
+    box[:10, :10] = 0.0
+    standing, lying = cuboid(10, 10, 0.10, index=0), cuboid(50, 10, 0.02, index=1)
+    heuristics = HeuristicConfig(hm_resolution=200, stable_min_tilt=0.2)
+    hm = HeightmapMinimization(BOX, heuristics).choose(box, [standing, lying])
+    assert hm.heightmaps is standing and footprint_corner(hm.row, hm.col, (10, 10)) == (0, 0)
+    stable = StableHeightmapMinimization(BOX, heuristics).choose(box, [standing, lying])
+    assert stable.heightmaps is lying
+    assert stable.z == pytest.approx(0.10)
+    assert footprint_corner(stable.row, stable.col, (50, 10)) in {(0, 10), (10, 0)}  # beside the pit
+
+
+def test_packit_fills_lowest_first_then_back_then_left():
+    box = empty_box()
+    box[:50, :50] = 0.05  # a block in the back-left corner
+    choice = PackItPlacement(BOX).choose(box, [cuboid(20, 20, 0.05)])
+    assert footprint_corner(choice.row, choice.col, (20, 20)) == (0, 50)  # floor, smallest x, then y
+    assert choice.z == 0.0
+
+
+def test_packit_puts_the_longest_side_along_x_among_equally_flat_orientations():
+    along_y, along_x = cuboid(20, 30, 0.05, index=0), cuboid(30, 20, 0.05, index=1)
+    assert PackItPlacement(BOX).choose(empty_box(), [along_y, along_x]).heightmaps is along_x
+
+
 def test_packit_lays_a_box_flat_with_its_long_side_along_x_at_the_corner():
     standing = cuboid(20, 10, 0.30, index=0)
     flat_y = cuboid(10, 30, 0.20, index=1)
@@ -199,6 +357,14 @@ def test_sequences_order_by_volume_and_bounding_box(tiny_instances):
     by_volume = [o.instance_id for o in VolumeSequence().rank(state)]
     assert by_bbox == sorted(by_bbox, key=lambda i: -tiny_instances[i].bbox_volume)
     assert by_volume == sorted(by_volume, key=lambda i: -tiny_instances[i].volume)
+
+
+def test_sequences_rank_equal_volumes_by_instance_id(tiny_instances):
+    cube = tiny_instances[0].model
+    twins = [ObjectInstance(instance_id, cube, 1.0) for instance_id in (5, 3, 4)]
+    state = PackingState(empty_box(), twins, 0.0)
+    assert [o.instance_id for o in BoundingBoxSequence().rank(state)] == [3, 4, 5]
+    assert [o.instance_id for o in VolumeSequence().rank(state)] == [3, 4, 5]
 
 
 def test_method_names():
