@@ -191,9 +191,10 @@ def test_no_legal_placement_when_the_object_is_taller_than_the_free_height():
     assert random.choose(box, [cuboid(20, 20, BOX.height + 0.01), cuboid(20, 201, 0.05)]) is None
 
 
-def test_an_object_exactly_as_tall_as_the_box_fits_an_empty_box():
-    box = BoxSpec(height=0.25)  # exact in float32, as heightmaps are
-    exact_fit = cuboid(20, 20, 0.25)
+@pytest.mark.parametrize("height", [0.25, 0.30])  # 0.25 m is exact in float32; 0.30 m is not
+def test_an_object_exactly_as_tall_as_the_box_fits_an_empty_box(height):
+    box = BoxSpec(height=height)
+    exact_fit = cuboid(20, 20, height)
     for policy in (
         HeightmapMinimization(box, HeuristicConfig()),
         StableHeightmapMinimization(box, HeuristicConfig()),

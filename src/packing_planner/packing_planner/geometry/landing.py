@@ -18,7 +18,7 @@ import numpy as np
 from packing_planner.geometry.bottom_levels import BottomLevels, bottom_levels
 from packing_planner.geometry.object_heightmaps import OrientedHeightmaps
 
-_LEGAL_TOLERANCE = 1e-9  # m, slack on the lid test
+_LEGAL_TOLERANCE = 1e-6  # m, slack on the lid test (float32 heights near 0.3 m step by 3e-8 m)
 
 
 def footprint_corner(row: int, col: int, footprint_shape: tuple[int, int]) -> tuple[int, int]:

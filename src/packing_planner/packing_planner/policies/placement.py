@@ -9,7 +9,7 @@ import numpy as np
 from packing_sim.config import BoxSpec
 
 from packing_planner.settings import HeuristicConfig
-from packing_planner.geometry.landing import footprint_corner
+from packing_planner.geometry.landing import footprint_corner, over_lid
 from packing_planner.geometry.object_heightmaps import OrientedHeightmaps
 from packing_planner.policies.base import PlacementCandidates, PlacementChoice
 from packing_planner.policies.placement_search import (
@@ -60,7 +60,7 @@ class RandomPlacement(_SeededPlacement):
         rows, cols = box_heightmap.shape
         fitting = [
             o for o in heightmaps
-            if o.bottom.shape[0] <= rows and o.bottom.shape[1] <= cols and o.height <= self._box.height
+            if o.bottom.shape[0] <= rows and o.bottom.shape[1] <= cols and not over_lid(o.height, self._box.height)
         ]
         if not fitting:
             return None
