@@ -48,6 +48,7 @@ heuristics:
   stable_max_candidates: 300
   stable_min_support: 3
   stable_min_tilt: 0.2      # rad of tilt before the centre of mass leaves the support
+  teacher_candidates: 8     # HM-ranked candidates hm-check / hm-settled try in physics
 cases:
   items: 50
   scale_min: 0.8

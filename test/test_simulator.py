@@ -329,3 +329,26 @@ def test_missing_collision_file_raises_mesh_error(simulator, cuboid_model, tmp_p
     broken = ObjectModel(**{**cuboid_model.__dict__, "collision_path": str(tmp_path / "missing.obj")})
     with pytest.raises(MeshError, match="missing.obj"):
         simulator.place(ObjectInstance(0, broken, 1.0), np.array([0.2, 0.2, 0.0]), UPRIGHT)
+
+
+@pytest.mark.parametrize("freeze", [True, False])
+def test_try_place_reports_the_outcome_and_leaves_the_scene_as_it_was(cuboid_model, make_model, freeze):
+    cylinder = trimesh.creation.cylinder(radius=0.015, height=0.15, sections=32)
+    cylinder.apply_translation([0.0, 0.0, 0.075])
+    tall = make_model("tall_cylinder", cylinder)
+    with PackingSimulator(BOX, SimConfig(freeze_settled=freeze)) as sim:
+        ledge = sim.place(ObjectInstance(0, cuboid_model, 1.0), np.array([0.20, 0.20, 0.0]), UPRIGHT)
+        before = sim.scan_heightmap()
+        # half over the ledge's edge (x = 0.23): it topples; the trial's heightmap shows it, the scene does not
+        tipping, after = sim.try_place(ObjectInstance(1, tall, 1.0), np.array([0.235, 0.20, 0.05]), UPRIGHT)
+        assert not tipping.stable and tipping.angle_error > math.pi / 4
+        assert np.count_nonzero(after != before) > 50
+        assert sim.placed_count == 1
+        assert np.array_equal(sim.scan_heightmap(), before)
+        standing, after = sim.try_place(ObjectInstance(1, tall, 1.0), np.array([0.32, 0.10, 0.0]), UPRIGHT)
+        assert standing.stable and after.max() == pytest.approx(0.15, abs=0.003)
+        # the real placement afterwards behaves as the trial said, and the ledge never moved
+        placed = sim.place(ObjectInstance(1, tall, 1.0), np.array([0.32, 0.10, 0.0]), UPRIGHT)
+        assert placed.stable and sim.placed_count == 2
+        assert np.allclose(sim.scan_heightmap()[before > 0], before[before > 0], atol=1e-6)
+        assert ledge.stable

@@ -55,6 +55,7 @@ class HeuristicConfig:
     stable_max_candidates: int = 300  # Stable HM checks at most this many HM-ranked candidates
     stable_min_support: int = 3  # contact pixels needed for a support polygon
     stable_min_tilt: float = 0.2  # rad the object must tilt before its centre of mass leaves the support
+    teacher_candidates: int = 8  # HM-ranked candidates the physics teachers try in the simulator
 
 
 @dataclass(frozen=True)

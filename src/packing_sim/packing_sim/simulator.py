@@ -149,6 +149,28 @@ class PackingSimulator:
             settle_time=settle_time,
         )
 
+    def try_place(
+        self, instance: ObjectInstance, position: np.ndarray, quaternion: Sequence[float]
+    ) -> tuple[PlacementOutcome, np.ndarray]:
+        """What place() would give and the box heightmap after it; the scene is left as it was.
+
+        For teachers that check candidate placements in physics (about one
+        settle and one body scan per call).
+        """
+        client = self._require_client()
+        state = pb.saveState(physicsClientId=client)
+        before = set(self._bodies)
+        try:
+            outcome = self.place(instance, position, quaternion)
+            heightmap = self.scan_heightmap()
+        finally:
+            for body_id in set(self._bodies) - before:
+                del self._bodies[body_id]
+                pb.removeBody(body_id, physicsClientId=client)
+            pb.restoreState(stateId=state, physicsClientId=client)
+            pb.removeState(state, physicsClientId=client)
+        return outcome, heightmap
+
     def scan_heightmap(self) -> np.ndarray:
         """Top-down scan of the box: float32 box.shape, rows along x, height above the floor.
 

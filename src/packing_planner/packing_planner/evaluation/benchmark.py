@@ -77,7 +77,8 @@ def _run_unit(unit: Unit, case: list[ObjectInstance], set_name: str, store: Shar
     plan = PackingPlan(method=unit.method, set_name=set_name, seed=unit.seed, items=len(case))
     start = time.perf_counter()
     simulator.reset()
-    run_episode(case, sequence, PolicyPlacer(policy, fresh, config.box.pixel_size), simulator, config, plan)
+    placer = PolicyPlacer(policy, fresh, config.box.pixel_size, trials=simulator)
+    run_episode(case, sequence, placer, simulator, config, plan)
     row = {
         "method": unit.method,
         "case": unit.case,

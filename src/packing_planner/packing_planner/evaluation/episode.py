@@ -34,7 +34,14 @@ from packing_planner.evaluation.rewards import StepReward, step_reward
 from packing_planner.geometry.box_heightmap import validate_heightmap
 from packing_planner.geometry.landing import over_lid, placement_pose
 from packing_planner.geometry.object_heightmaps import OrientedHeightmaps, instance_heightmaps
-from packing_planner.policies.base import PlacementAction, PlacementPolicy, SequencePolicy, SequencePolicyError
+from packing_planner.policies.base import (
+    PlacementAction,
+    PlacementPolicy,
+    PlacementTrials,
+    SequencePolicy,
+    SequencePolicyError,
+    TrialPlacementPolicy,
+)
 from packing_planner.policies.state import ObjectViewCache, PackingState
 
 
@@ -79,17 +86,32 @@ class EpisodeSimulator(Protocol):
 
 
 class PolicyPlacer:
-    """A placement policy over precomputed per-orientation heightmaps."""
+    """A placement policy over precomputed per-orientation heightmaps.
+
+    A policy that checks its candidates in physics (a TrialPlacementPolicy, the
+    teachers) needs `trials`, the episode's own simulator.
+    """
 
     def __init__(
-        self, policy: PlacementPolicy, heightmaps: dict[int, list[OrientedHeightmaps]], pixel_size: float
+        self,
+        policy: PlacementPolicy | TrialPlacementPolicy,
+        heightmaps: dict[int, list[OrientedHeightmaps]],
+        pixel_size: float,
+        trials: PlacementTrials | None = None,
     ) -> None:
+        if hasattr(policy, "choose_with_trials") and trials is None:
+            raise ValueError(f"placement policy {policy.name!r} checks candidates in physics: give it the simulator")
         self.policy = policy
         self.heightmaps = heightmaps
         self.pixel_size = pixel_size
+        self.trials = trials
 
     def decide(self, box_heightmap: np.ndarray, instance: ObjectInstance) -> PlacementDecision | None:
-        choice = self.policy.choose(box_heightmap, self.heightmaps[instance.instance_id])
+        maps = self.heightmaps[instance.instance_id]
+        if self.trials is not None and hasattr(self.policy, "choose_with_trials"):
+            choice = self.policy.choose_with_trials(box_heightmap, maps, instance, self.trials)
+        else:
+            choice = self.policy.choose(box_heightmap, maps)
         if choice is None:
             return None
         position, quaternion = placement_pose(choice.heightmaps, choice.row, choice.col, choice.z, self.pixel_size)

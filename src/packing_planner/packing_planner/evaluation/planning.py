@@ -49,7 +49,7 @@ def plan_case(
     simulator = simulator or PackingSimulator(config.box, config.sim)
     simulator.reset()
     plan = PackingPlan(method=method, set_name=set_name, seed=seed, items=len(case))
-    placer = PolicyPlacer(policy, heightmaps, config.box.pixel_size)
+    placer = PolicyPlacer(policy, heightmaps, config.box.pixel_size, trials=simulator)
     plan, box_heightmap = run_episode(
         case, sequence, placer, simulator, config, plan, on_placement=on_placement, deadline=deadline
     )

@@ -7,7 +7,7 @@ A placement policy picks an orientation and a position for one object.
 from __future__ import annotations
 
 from dataclasses import dataclass
-from typing import Protocol, Sequence
+from typing import TYPE_CHECKING, Protocol, Sequence
 
 import numpy as np
 
@@ -15,6 +15,9 @@ from packing_sim.object_model import ObjectInstance
 
 from packing_planner.geometry.object_heightmaps import OrientedHeightmaps
 from packing_planner.policies.state import PackingState
+
+if TYPE_CHECKING:
+    from packing_sim.simulator import PlacementOutcome
 
 
 class SequencePolicyError(RuntimeError):
@@ -79,4 +82,26 @@ class PlacementPolicy(Protocol):
 
     def choose(
         self, box_heightmap: np.ndarray, heightmaps: Sequence[OrientedHeightmaps]
+    ) -> PlacementChoice | None: ...
+
+
+class PlacementTrials(Protocol):
+    """Tries a placement in physics without keeping it (PackingSimulator.try_place)."""
+
+    def try_place(
+        self, instance: ObjectInstance, position: np.ndarray, quaternion: Sequence[float]
+    ) -> tuple[PlacementOutcome, np.ndarray]: ...
+
+
+class TrialPlacementPolicy(Protocol):
+    """A placement policy that checks its candidates in the simulator (a teacher; in-process only)."""
+
+    name: str
+
+    def choose_with_trials(
+        self,
+        box_heightmap: np.ndarray,
+        heightmaps: Sequence[OrientedHeightmaps],
+        instance: ObjectInstance,
+        trials: PlacementTrials,
     ) -> PlacementChoice | None: ...

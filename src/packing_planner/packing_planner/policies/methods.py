@@ -24,6 +24,7 @@ from packing_planner.policies.placement import (
     RandomPlacement,
     StableHeightmapMinimization,
 )
+from packing_planner.policies.physics_teachers import CheckedHM, SettledHM
 from packing_planner.policies.sequence import BoundingBoxSequence, RandomSequence, VolumeSequence
 
 P = TypeVar("P")  # a SequencePolicy or a PlacementPolicy
@@ -43,6 +44,7 @@ class PolicyKind(Generic[P]):
 
     build: Callable[[PackingConfig, int, Any], P]  # model: what load returned, None for a heuristic
     load: Callable[[Path], Any] | None = None  # reads a checkpoint file; None: a heuristic (takes none)
+    needs_simulator: bool = False  # checks candidates in physics: in-process only (benchmark, plan)
 
 
 SEQUENCES: dict[str, PolicyKind[SequencePolicy]] = {
@@ -57,7 +59,14 @@ PLACEMENTS: dict[str, PolicyKind[PlacementPolicy]] = {
     "hm": PolicyKind(lambda config, seed, model: HeightmapMinimization(config.box, config.heuristics)),
     "stable-hm": PolicyKind(lambda config, seed, model: StableHeightmapMinimization(config.box, config.heuristics)),
     "packit": PolicyKind(lambda config, seed, model: PackItPlacement(config.box)),
+    "hm-check": PolicyKind(lambda config, seed, model: CheckedHM(config.box, config.heuristics), needs_simulator=True),
+    "hm-settled": PolicyKind(
+        lambda config, seed, model: SettledHM(config.box, config.heuristics), needs_simulator=True
+    ),
 }
+
+# What the worker node serves: the physics teachers need the in-process simulator.
+NODE_PLACEMENTS = {name: kind for name, kind in PLACEMENTS.items() if not kind.needs_simulator}
 
 BEST_HEURISTIC = "stable-hm"  # the demo's and the nodes' default method (highest J in the benchmark)
 

@@ -35,7 +35,13 @@ from packing_planner.geometry.box_heightmap import HeightmapError, validate_heig
 from packing_planner.geometry.object_heightmaps import OrientedHeightmaps, oriented_heightmaps
 from packing_planner.geometry.orientations import orientation_set
 from packing_planner.policies.base import PlacementPolicy
-from packing_planner.policies.methods import PLACEMENTS, CheckpointError, NodePolicies, UnknownMethodError
+from packing_planner.policies.methods import (
+    NODE_PLACEMENTS,
+    PLACEMENTS,
+    CheckpointError,
+    NodePolicies,
+    UnknownMethodError,
+)
 from packing_planner.ros.remote import catalog_instance
 
 EPISODE_POLICIES = 16  # (episode, policy, seed) instances kept, so random draws continue per episode
@@ -56,7 +62,7 @@ class PlacementWorker:
         self, config: PackingConfig, default_policy: str, cache_size: int = 200, checkpoint: str | None = None
     ) -> None:
         self.config = config
-        self.policies = NodePolicies("placement", PLACEMENTS, default_policy, checkpoint)
+        self.policies = NodePolicies("placement", NODE_PLACEMENTS, default_policy, checkpoint)
         self.cache_size = max(1, cache_size)
         self._orientations = orientation_set(config.orientations)
         self._heightmaps: OrderedDict[tuple[str, float], list[OrientedHeightmaps]] = OrderedDict()
@@ -104,6 +110,11 @@ class PlacementWorker:
 
     def policy(self, name: str, seed: int, episode_id: str) -> PlacementPolicy:
         """The policy instance of (episode_id, name, seed); episode_id "" is the long-lived one."""
+        if name in PLACEMENTS and name not in NODE_PLACEMENTS:
+            raise PlacementRequestError(
+                f"placement policy {name!r} checks its candidates in the simulator, which this node does not "
+                "have: run it in-process (packing plan / packing benchmark)"
+            )
         try:
             factory = self.policies.factory(name)
         except (UnknownMethodError, CheckpointError) as err:
@@ -125,7 +136,7 @@ class WorkerNode(Node):
         super().__init__("worker_node")
         config = declare_config_parameters(self, PackingConfig)
         policy = declare_node_parameter(
-            self, "placement_policy", "hm", f"placement policy when a request names none: {', '.join(PLACEMENTS)}"
+            self, "placement_policy", "hm", f"placement policy when a request names none: {', '.join(NODE_PLACEMENTS)}"
         )
         cache_size = declare_node_parameter(
             self, "heightmap_cache_size", 200, "objects whose per-orientation heightmaps are cached (LRU)"

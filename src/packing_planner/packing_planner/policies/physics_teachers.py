@@ -1,0 +1,108 @@
+"""Teachers for the learned worker: HM's best candidates checked in the simulator.
+
+Both walk HM's ranking (all orientations, HM's resolution, exact landing
+height at box resolution) and try at most `heuristics.teacher_candidates` of
+them in physics (PackingSimulator.try_place: settle, scan, undo):
+
+- `hm-check`: the first candidate, in HM's order, that settles stable;
+- `hm-settled`: among the stable ones, the lowest heightmap sum *after
+  settling* (HM's objective measured on the outcome), bottom-left tie-break.
+
+When none of the tried candidates is stable both fall back to HM's own choice.
+They need the in-process simulator (the benchmark and `packing plan`), and
+cost one settle per tried candidate.
+"""
+from __future__ import annotations
+
+from dataclasses import dataclass, replace
+from typing import Sequence
+
+import numpy as np
+
+from packing_sim.config import BoxSpec
+from packing_sim.object_model import ObjectInstance
+
+from packing_planner.geometry.landing import placement_pose
+from packing_planner.geometry.object_heightmaps import OrientedHeightmaps
+from packing_planner.policies.base import PlacementChoice, PlacementTrials
+from packing_planner.policies.placement import HeightmapMinimization
+from packing_planner.policies.placement_search import full_resolution_candidates
+from packing_planner.settings import HeuristicConfig
+
+
+@dataclass(frozen=True)
+class _Trial:
+    choice: PlacementChoice
+    stable: bool
+    settled_sum: float  # m^3 under the box heightmap after settling
+
+
+class _PhysicsCheckedHM(HeightmapMinimization):
+    """HM's top candidates tried in physics; subclasses pick among the trials."""
+
+    def __init__(self, box: BoxSpec, heuristics: HeuristicConfig) -> None:
+        super().__init__(box, heuristics)
+        if heuristics.teacher_candidates < 1:
+            raise ValueError(f"heuristics.teacher_candidates must be at least 1, got {heuristics.teacher_candidates}")
+
+    def choose(self, box_heightmap: np.ndarray, heightmaps: Sequence[OrientedHeightmaps]) -> PlacementChoice | None:
+        raise TypeError(f"placement policy {self.name!r} checks candidates in the simulator: use choose_with_trials")
+
+    def choose_with_trials(
+        self,
+        box_heightmap: np.ndarray,
+        heightmaps: Sequence[OrientedHeightmaps],
+        instance: ObjectInstance,
+        trials: PlacementTrials,
+    ) -> PlacementChoice | None:
+        candidates, pooled = self._candidates(box_heightmap, heightmaps)
+        if candidates.score.size == 0:
+            return None
+        ranked = full_resolution_candidates(candidates, heightmaps, pooled, self._factor)
+        pixel_area = self._box.pixel_size**2
+        tried = []
+        for k in range(min(self._heuristics.teacher_candidates, candidates.score.size)):
+            choice = self._refine(box_heightmap, heightmaps, pooled, candidates, k)
+            position, quaternion = placement_pose(
+                choice.heightmaps, choice.row, choice.col, choice.z, self._box.pixel_size
+            )
+            outcome, settled = trials.try_place(instance, position, quaternion)
+            tried.append(_Trial(choice, bool(outcome.stable), float(np.sum(settled, dtype=np.float64)) * pixel_area))
+            if self._done(tried):
+                break
+        best = self._pick([t for t in tried if t.stable])
+        return replace(best or tried[0].choice, candidates=ranked)
+
+    def _done(self, tried: list[_Trial]) -> bool:
+        return False
+
+    def _pick(self, stable: list[_Trial]) -> PlacementChoice | None:
+        raise NotImplementedError
+
+
+class CheckedHM(_PhysicsCheckedHM):
+    """HM's first candidate that settles stable in the simulator (teacher `hm-check`)."""
+
+    name = "hm-check"
+
+    def _done(self, tried: list[_Trial]) -> bool:
+        return tried[-1].stable
+
+    def _pick(self, stable: list[_Trial]) -> PlacementChoice | None:
+        return stable[0].choice if stable else None
+
+
+class SettledHM(_PhysicsCheckedHM):
+    """The stable candidate with the lowest settled heightmap sum, bottom-left first (teacher `hm-settled`)."""
+
+    name = "hm-settled"
+
+    def _pick(self, stable: list[_Trial]) -> PlacementChoice | None:
+        if not stable:
+            return None
+        tie = self._heuristics.hm_tie_break * self._box.pixel_size
+
+        def key(trial: _Trial) -> float:
+            return trial.settled_sum + tie * (trial.choice.row + trial.choice.col)
+
+        return min(stable, key=key).choice
