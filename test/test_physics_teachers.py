@@ -47,7 +47,8 @@ def test_hm_check_takes_the_first_stable_candidate_in_hm_order_and_stops_there()
     ranking = _hm_ranking(box, maps)
     assert (choice.row, choice.col) == (ranking.row[2], ranking.col[2])
     assert len(trials.calls) == 3  # stopped at the first stable one
-    assert np.array_equal(choice.candidates.row, ranking.row)  # the action keeps HM's whole ranking
+    # the action keeps the tried candidates, the choice highest
+    assert np.array_equal(choice.candidates.row, ranking.row[:3]) and np.argmax(choice.candidates.score) == 2
 
 
 def test_hm_settled_takes_the_stable_candidate_with_the_lowest_settled_sum():
@@ -57,6 +58,9 @@ def test_hm_settled_takes_the_stable_candidate_with_the_lowest_settled_sum():
     ranking = _hm_ranking(box, maps)
     assert (choice.row, choice.col) == (ranking.row[3], ranking.col[3])  # candidate 0 is lower but unstable
     assert len(trials.calls) == HEURISTICS.teacher_candidates
+    scores = choice.candidates.score
+    assert list(np.argsort(-scores)[:3]) == [3, 4, 1]  # stable by settled sum, then the unstable ones
+    assert scores[0] > scores[2]  # unstable ones keep HM's order
 
 
 @pytest.mark.parametrize("teacher", [CheckedHM, SettledHM])
@@ -66,6 +70,7 @@ def test_without_a_stable_candidate_the_teachers_fall_back_to_hm(teacher):
     choice = teacher(BOX, HEURISTICS).choose_with_trials(box, maps, None, ScriptedTrials(stable=()))
     assert (choice.row, choice.col, choice.z, choice.heightmaps.orientation.index) == (
         hm.row, hm.col, hm.z, hm.heightmaps.orientation.index)
+    assert np.argmax(choice.candidates.score) == 0
 
 
 def test_teachers_need_the_simulator_and_the_worker_node_does_not_serve_them():

@@ -10,7 +10,9 @@ them in physics (PackingSimulator.try_place: settle, scan, undo):
 
 When none of the tried candidates is stable both fall back to HM's own choice.
 They need the in-process simulator (the benchmark and `packing plan`), and
-cost one settle per tried candidate.
+cost one settle per tried candidate. The action keeps the tried candidates with
+the teacher's scores (higher is better, the choice first in score order):
+what a student is distilled from.
 """
 from __future__ import annotations
 
@@ -24,15 +26,17 @@ from packing_sim.object_model import ObjectInstance
 
 from packing_planner.geometry.landing import placement_pose
 from packing_planner.geometry.object_heightmaps import OrientedHeightmaps
-from packing_planner.policies.base import PlacementChoice, PlacementTrials
+from packing_planner.policies.base import PlacementCandidates, PlacementChoice, PlacementTrials
 from packing_planner.policies.placement import HeightmapMinimization
-from packing_planner.policies.placement_search import full_resolution_candidates
 from packing_planner.settings import HeuristicConfig
+
+
+UNSTABLE_PENALTY = 1.0  # subtracted from an unstable trial's score: below every stable one
 
 
 @dataclass(frozen=True)
 class _Trial:
-    choice: PlacementChoice
+    choice: PlacementChoice  # score: HM's (minus its heightmap-sum objective)
     stable: bool
     settled_sum: float  # m^3 under the box heightmap after settling
 
@@ -58,7 +62,6 @@ class _PhysicsCheckedHM(HeightmapMinimization):
         candidates, pooled = self._candidates(box_heightmap, heightmaps)
         if candidates.score.size == 0:
             return None
-        ranked = full_resolution_candidates(candidates, heightmaps, pooled, self._factor)
         pixel_area = self._box.pixel_size**2
         tried = []
         for k in range(min(self._heuristics.teacher_candidates, candidates.score.size)):
@@ -70,13 +73,20 @@ class _PhysicsCheckedHM(HeightmapMinimization):
             tried.append(_Trial(choice, bool(outcome.stable), float(np.sum(settled, dtype=np.float64)) * pixel_area))
             if self._done(tried):
                 break
-        best = self._pick([t for t in tried if t.stable])
-        return replace(best or tried[0].choice, candidates=ranked)
+        scores = np.array([self._score(trial, rank) for rank, trial in enumerate(tried)])
+        best = tried[int(np.argmax(scores))].choice
+        tried_set = PlacementCandidates(
+            np.array([t.choice.heightmaps.orientation.index for t in tried], dtype=np.int64),
+            np.array([t.choice.row for t in tried], dtype=np.int64),
+            np.array([t.choice.col for t in tried], dtype=np.int64),
+            scores,
+        )
+        return replace(best, score=float(scores.max()), candidates=tried_set)
 
     def _done(self, tried: list[_Trial]) -> bool:
         return False
 
-    def _pick(self, stable: list[_Trial]) -> PlacementChoice | None:
+    def _score(self, trial: _Trial, rank: int) -> float:
         raise NotImplementedError
 
 
@@ -88,8 +98,9 @@ class CheckedHM(_PhysicsCheckedHM):
     def _done(self, tried: list[_Trial]) -> bool:
         return tried[-1].stable
 
-    def _pick(self, stable: list[_Trial]) -> PlacementChoice | None:
-        return stable[0].choice if stable else None
+    def _score(self, trial: _Trial, rank: int) -> float:
+        """HM's score, unstable ones below every stable one (so HM's choice when none is stable)."""
+        return trial.choice.score - (0.0 if trial.stable else UNSTABLE_PENALTY)
 
 
 class SettledHM(_PhysicsCheckedHM):
@@ -97,12 +108,9 @@ class SettledHM(_PhysicsCheckedHM):
 
     name = "hm-settled"
 
-    def _pick(self, stable: list[_Trial]) -> PlacementChoice | None:
-        if not stable:
-            return None
+    def _score(self, trial: _Trial, rank: int) -> float:
+        """Minus the settled sum and HM's tie-break; unstable ones below, in HM's order (HM's choice first)."""
+        if not trial.stable:
+            return -UNSTABLE_PENALTY - 1e-3 * rank
         tie = self._heuristics.hm_tie_break * self._box.pixel_size
-
-        def key(trial: _Trial) -> float:
-            return trial.settled_sum + tie * (trial.choice.row + trial.choice.col)
-
-        return min(stable, key=key).choice
+        return -(trial.settled_sum + tie * (trial.choice.row + trial.choice.col))
