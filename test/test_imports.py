@@ -11,7 +11,7 @@ from pathlib import Path
 from conftest import ROOT
 
 PACKAGE = ROOT / "src" / "packing_planner" / "packing_planner"
-LAYERS = ("settings", "geometry", "policies", "evaluation", "ros", "cli")  # each may import only from itself and those before
+LAYERS = ("settings", "geometry", "policies", "evaluation", "learning", "ros", "cli")  # each may import only from itself and those before
 
 
 def _room(parts: tuple[str, ...], where: str) -> int:

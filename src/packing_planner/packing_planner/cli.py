@@ -126,6 +126,19 @@ def cmd_benchmark(args: argparse.Namespace) -> int:
     return 0
 
 
+def cmd_label(args: argparse.Namespace) -> int:
+    """Teacher-labelled placement states on training cases, as resumable shards."""
+    from packing_planner.learning.labelling import check_teacher, run_labelling
+
+    config = _config(args)
+    check_teacher(args.teacher)
+    _pool, models = _load(config, args)
+    summary = run_labelling(config, models, args.set, args.cases, args.items, args.seed, args.teacher, args.out,
+                            workers=args.workers)
+    print(f"{summary['states']} labelled states from {summary['cases']} training cases in {summary['folder']}")
+    return 0
+
+
 def cmd_bench_kernels(args: argparse.Namespace) -> int:
     from packing_planner.evaluation.kernel_bench import run_kernel_bench
 
@@ -275,6 +288,16 @@ def build_parser() -> argparse.ArgumentParser:
     p.add_argument("--png", help="plot path (default: next to the JSON)")
     _add_common(p)
     p.set_defaults(func=cmd_benchmark)
+
+    p = sub.add_parser("label", help="label placement states with a physics teacher (training cases, resumable)")
+    p.add_argument("--set", default="hard", choices=("easy", "hard", "all"))
+    p.add_argument("--cases", type=int, default=100, help="training cases (seeds SEED.. of the training stream)")
+    p.add_argument("--items", type=int, default=50)
+    p.add_argument("--seed", type=int, default=0)
+    p.add_argument("--teacher", default="bbox+hm-settled", help="SEQUENCE+PLACEMENT with a physics teacher placement")
+    p.add_argument("--out", default="out/labels", metavar="DIR", help="shard folder; a rerun skips finished cases")
+    _add_common(p)
+    p.set_defaults(func=cmd_label)
 
     p = sub.add_parser("bench-kernels", help="time the heightmap, landing, HM and physics kernels")
     p.add_argument("--repeats", type=int, default=5)

@@ -1,0 +1,1 @@
+"""The learned policies' data, models and training; the only room that will import torch."""
