@@ -385,7 +385,8 @@ def test_method_names():
     assert method_parts("volume+stable-hm") == ("volume", "stable-hm")
     sequence, placement = make_method("packit", PackingConfig())
     assert (sequence.name, placement.name) == ("volume", "packit")
-    for bad in ("bbox-pp", "bbox+teleport", ""):
+    assert method_parts("bbox-pp") == ("bbox", "pp")
+    for bad in ("bbox-sp", "bbox+teleport", ""):
         with pytest.raises(UnknownMethodError, match="unknown method"):
             method_parts(bad)
 

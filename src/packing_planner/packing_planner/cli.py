@@ -110,7 +110,7 @@ def cmd_benchmark(args: argparse.Namespace) -> int:
     _pool, models = _load(config, args)
     result = run_benchmark(
         config, models, args.set, args.cases, args.items, methods, args.seed, workers=args.workers,
-        baseline=args.baseline, out=args.out,
+        baseline=args.baseline, out=args.out, worker_checkpoint=args.worker_checkpoint,
     )
     print(format_table(result["methods"]))
     if args.baseline:
@@ -136,6 +136,21 @@ def cmd_label(args: argparse.Namespace) -> int:
     summary = run_labelling(config, models, args.set, args.cases, args.items, args.seed, args.teacher, args.out,
                             workers=args.workers)
     print(f"{summary['states']} labelled states from {summary['cases']} training cases in {summary['folder']}")
+    return 0
+
+
+def cmd_train(args: argparse.Namespace) -> int:
+    """Stage 1 of the learned worker: distil the teacher's labels into the U-Net."""
+    from packing_planner.learning.distillation import TrainWorkerConfig, train_worker
+    from packing_sim.config import load_config as load_section
+
+    train = load_section(args.config, TrainWorkerConfig) if args.config else TrainWorkerConfig()
+    config = load_config(args.packing_config)
+    _pool, models = _load(config, argparse.Namespace(set="all", objects=args.objects, mesh_scale=args.mesh_scale,
+                                                     workers=args.workers))
+    last = train_worker(train, config, models, resume=args.resume)
+    print(f"step {last.get('step')}: train loss {last.get('train_loss', float('nan')):.4f}, validation agreement "
+          f"{last.get('validation_agreement', float('nan')):.3f}; checkpoint, log.csv and curve.png in {train.out}")
     return 0
 
 
@@ -286,6 +301,7 @@ def build_parser() -> argparse.ArgumentParser:
                    help="shard folder: each finished (case, method) is saved there and a rerun skips it")
     p.add_argument("--json", default="benchmark.json")
     p.add_argument("--png", help="plot path (default: next to the JSON)")
+    p.add_argument("--worker-checkpoint", help="checkpoint of the learned placement policy (methods ending in pp)")
     _add_common(p)
     p.set_defaults(func=cmd_benchmark)
 
@@ -298,6 +314,16 @@ def build_parser() -> argparse.ArgumentParser:
     p.add_argument("--out", default="out/labels", metavar="DIR", help="shard folder; a rerun skips finished cases")
     _add_common(p)
     p.set_defaults(func=cmd_label)
+
+    p = sub.add_parser("train", help="train a learned policy (worker: stage 1, distilling the teacher's labels)")
+    p.add_argument("role", choices=("worker",))
+    p.add_argument("--config", help="training YAML (default: config/train_worker.yaml's values)")
+    p.add_argument("--packing-config", help="packing YAML the labels were made with (default: built-in)")
+    p.add_argument("--resume", action="store_true", help="continue from the checkpoint in the output folder")
+    p.add_argument("--objects", help="the objects folder the labels were made from (default: the pool)")
+    p.add_argument("--mesh-scale", type=float, default=1.0)
+    p.add_argument("--workers", type=int, default=2)
+    p.set_defaults(func=cmd_train)
 
     p = sub.add_parser("bench-kernels", help="time the heightmap, landing, HM and physics kernels")
     p.add_argument("--repeats", type=int, default=5)

@@ -34,7 +34,8 @@ from packing_planner.evaluation.cases import prepare_case
 from packing_planner.evaluation.episode import PolicyPlacer, case_heightmaps, run_episode
 from packing_planner.evaluation.shards import ShardStore, shard_inputs
 from packing_planner.evaluation.statistics import paired_differences, summarize
-from packing_planner.policies.methods import make_method, method_parts
+from packing_planner.policies.methods import PLACEMENTS, make_method, method_factories, method_parts
+from packing_sim.mesh_cache import file_digest
 
 WORKER_START_METHOD = "spawn"  # see the module docstring
 
@@ -51,8 +52,9 @@ class Unit:
 _worker: dict[str, Any] = {}
 
 
-def _init_worker(config: PackingConfig) -> None:
+def _init_worker(config: PackingConfig, worker_checkpoint: str | None = None) -> None:
     _worker["config"] = config
+    _worker["worker_checkpoint"] = worker_checkpoint
     _worker["simulator"] = PackingSimulator(config.box, config.sim)
     _worker["heightmaps"] = (None, {}, 0.0)  # (case index, maps, seconds) of the last case seen
 
@@ -73,7 +75,9 @@ def _run_unit(unit: Unit, case: list[ObjectInstance], set_name: str, store: Shar
     heightmaps, heightmap_time = _heightmaps_of(unit, case)
     # fresh copies: no method reuses the level splits and pooled maps another one cached
     fresh = {key: [replace(oriented) for oriented in maps] for key, maps in heightmaps.items()}
-    sequence, policy = make_method(unit.method, config, seed=unit.seed)
+    learned = PLACEMENTS[method_parts(unit.method)[1]].load is not None
+    checkpoint = _worker["worker_checkpoint"] if learned else None
+    sequence, policy = make_method(unit.method, config, seed=unit.seed, placement_checkpoint=checkpoint)
     plan = PackingPlan(method=unit.method, set_name=set_name, seed=unit.seed, items=len(case))
     start = time.perf_counter()
     simulator.reset()
@@ -122,14 +126,22 @@ def run_benchmark(
     progress: bool = True,
     baseline: str | None = None,
     out: str | Path | None = None,
+    worker_checkpoint: str | Path | None = None,
 ) -> dict[str, Any]:
     """Run every method on `cases` test cases drawn from `models`; returns the JSON-ready result.
 
     With `out`, finished units are read from and written to shards under it
     (see shards.py), so the same call again runs nothing and returns the same result.
+    `worker_checkpoint` is the learned placement policy's (methods ending in `pp`).
     """
     check_methods(methods, baseline)
-    store = ShardStore(out, shard_inputs(config, models, set_name, items, seed)) if out is not None else None
+    for method in methods:  # a learned method without its checkpoint fails here, before any work
+        method_factories(method, placement_checkpoint=worker_checkpoint
+                         if PLACEMENTS[method_parts(method)[1]].load is not None else None)
+    inputs = shard_inputs(config, models, set_name, items, seed)
+    if worker_checkpoint is not None:
+        inputs["worker_checkpoint"] = file_digest(worker_checkpoint)
+    store = ShardStore(out, inputs) if out is not None else None
     units = [Unit(case, seed + case, method) for case in range(cases) for method in methods]
     rows = {unit: store.load(unit.case, unit.method) for unit in units} if store else {}
     rows = {unit: row for unit, row in rows.items() if row is not None}
@@ -141,7 +153,8 @@ def run_benchmark(
     with tqdm(total=len(units), initial=len(rows), desc="benchmark units (case x method)", unit="unit",
               disable=not progress) as bar:
         if pending:
-            rows.update(_run_units(pending, prepared, config, set_name, store, workers, bar))
+            rows.update(_run_units(pending, prepared, config, set_name, store, workers, bar,
+                                   None if worker_checkpoint is None else str(worker_checkpoint)))
     ordered = [rows[unit] for unit in units]
     return {
         "methods": summarize(ordered, methods),
@@ -169,6 +182,7 @@ def _run_units(
     store: ShardStore | None,
     workers: int,
     bar: tqdm,
+    worker_checkpoint: str | None = None,
 ) -> dict[Unit, dict[str, Any]]:
     """Rows of `units`, run in `workers` processes; with a store, the rows as read back from their shards.
 
@@ -177,7 +191,7 @@ def _run_units(
     """
     context = multiprocessing.get_context(WORKER_START_METHOD)
     slots = [
-        ProcessPoolExecutor(1, mp_context=context, initializer=_init_worker, initargs=(config,))
+        ProcessPoolExecutor(1, mp_context=context, initializer=_init_worker, initargs=(config, worker_checkpoint))
         for _ in range(max(1, min(workers, len(units))))
     ]
     previous_case: list[int | None] = [None] * len(slots)

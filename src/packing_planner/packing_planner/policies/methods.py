@@ -11,6 +11,7 @@ per episode from the loaded model.
 """
 from __future__ import annotations
 
+import importlib
 from dataclasses import dataclass
 from pathlib import Path
 from typing import Any, Callable, Generic, Mapping, TypeVar
@@ -47,6 +48,19 @@ class PolicyKind(Generic[P]):
     needs_simulator: bool = False  # checks candidates in physics: in-process only (benchmark, plan)
 
 
+def _learned(function: str) -> Callable[..., Any]:
+    """A function of packing_planner.learning.learned_placement, imported (with torch) only when called.
+
+    The registry names learned policies by module path, like a plugin entry
+    point, so that importing the engine or running a heuristic never imports torch.
+    """
+
+    def call(*args: Any) -> Any:
+        return getattr(importlib.import_module("packing_planner.learning.learned_placement"), function)(*args)
+
+    return call
+
+
 SEQUENCES: dict[str, PolicyKind[SequencePolicy]] = {
     "random": PolicyKind(lambda config, seed, model: RandomSequence(seed)),
     "bbox": PolicyKind(lambda config, seed, model: BoundingBoxSequence()),
@@ -63,6 +77,7 @@ PLACEMENTS: dict[str, PolicyKind[PlacementPolicy]] = {
     "hm-settled": PolicyKind(
         lambda config, seed, model: SettledHM(config.box, config.heuristics), needs_simulator=True
     ),
+    "pp": PolicyKind(_learned("build_placement"), load=_learned("load_worker")),
 }
 
 # What the worker node serves: the physics teachers need the in-process simulator.
@@ -75,6 +90,7 @@ METHODS: dict[str, tuple[str, str]] = {
     "bbox-hm": ("bbox", "hm"),
     "packit": ("volume", "packit"),
     "stable-hm": ("bbox", "stable-hm"),
+    "bbox-pp": ("bbox", "pp"),
 }
 
 

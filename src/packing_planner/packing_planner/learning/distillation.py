@@ -1,0 +1,188 @@
+"""Stage 1 of the learned worker: distil a physics teacher into the placement U-Net.
+
+Each step draws `batch_states` labelled training states (seeded), each under a
+random one of the 8 symmetries, scores every tried candidate with the U-Net
+(one score map per tried orientation, read at the candidate's cell) and
+minimises the cross-entropy between softmax(student scores) and the teacher's
+softmax(score / temperature) over that state's candidates. Validation states
+come from held-out training cases (never the benchmark's test cases): their
+loss and how often the student's first choice is the teacher's.
+
+Resumable bit for bit: a checkpoint (every `checkpoint_minutes` and at the
+end) holds the model, Adam's state, the step and both random generators; the
+CSV log and a PNG learning curve sit beside it.
+"""
+from __future__ import annotations
+
+import csv
+import time
+from dataclasses import asdict, dataclass
+from pathlib import Path
+from typing import Any, Sequence
+
+import numpy as np
+import torch
+from tqdm import tqdm
+
+from packing_sim.object_model import ObjectModel
+
+from packing_planner.learning.placement_net import PlacementUNet
+from packing_planner.learning.student_inputs import CHANNELS
+from packing_planner.learning.worker_data import SYMMETRIES, LabelledStates, WorkerSample, shard_paths
+from packing_planner.settings import PackingConfig
+
+CHECKPOINT_NAME = "checkpoint.pt"
+LOG_FIELDS = ("step", "train_loss", "validation_loss", "validation_agreement", "seconds")
+
+
+@dataclass(frozen=True)
+class TrainWorkerConfig:
+    """config/train_worker.yaml: what `packing train worker` reads."""
+
+    labels: str = "out/labels"  # label folder (OUT/<key>) or its parent, from `packing label`
+    out: str = "out/train_worker"  # checkpoint, CSV log and PNG curve
+    seed: int = 0
+    width: int = 16  # U-Net base width
+    factor: int = 2  # working resolution = box resolution / factor (100 x 100 at 200)
+    temperature: float = 0.002  # m^3: softness of the teacher's score distribution
+    learning_rate: float = 1e-3
+    batch_states: int = 8
+    steps: int = 2000
+    log_every: int = 50
+    checkpoint_minutes: float = 5.0
+    validation_cases: int = 4  # training cases held out for validation (by case seed)
+    candidates: int = 8  # HM candidates the trained worker re-ranks when it plans
+
+
+def _scores(net: PlacementUNet, samples: Sequence[WorkerSample]) -> list[torch.Tensor]:
+    """Per sample, the student's score of each of its candidates."""
+    planes = torch.from_numpy(np.concatenate([s.planes for s in samples]))
+    maps = net(planes)
+    scores, start = [], 0
+    for s in samples:
+        chosen = maps[start + torch.from_numpy(s.plane.astype(np.int64))]
+        rows, cols = torch.from_numpy(s.cell[:, 0]), torch.from_numpy(s.cell[:, 1])
+        scores.append(chosen[torch.arange(len(s.plane)), rows, cols])
+        start += len(s.planes)
+    return scores
+
+
+def distillation_loss(net: PlacementUNet, samples: Sequence[WorkerSample]) -> torch.Tensor:
+    """Mean over samples of the cross-entropy between the teacher's and the student's candidate distributions."""
+    losses = [
+        -(torch.from_numpy(s.target) * torch.log_softmax(score, dim=0)).sum()
+        for s, score in zip(samples, _scores(net, samples))
+    ]
+    return torch.stack(losses).mean()
+
+
+def agreement(net: PlacementUNet, samples: Sequence[WorkerSample]) -> float:
+    """Share of samples whose highest-scored candidate is the teacher's."""
+    with torch.inference_mode():
+        scores = _scores(net, samples)
+    return float(np.mean([int(torch.argmax(sc)) == int(np.argmax(s.target)) for s, sc in zip(samples, scores)]))
+
+
+def split_states(states: LabelledStates, validation_cases: int) -> tuple[list[int], list[int]]:
+    """(training, validation) state indices; validation = the states of the last `validation_cases` case seeds."""
+    seeds = sorted({states.case_seed(i) for i in range(len(states))})
+    held = set(seeds[-validation_cases:]) if 0 < validation_cases < len(seeds) else set()
+    train = [i for i in range(len(states)) if states.case_seed(i) not in held]
+    return train, [i for i in range(len(states)) if states.case_seed(i) in held]
+
+
+def _save(path: Path, payload: dict[str, Any]) -> None:
+    temporary = path.with_suffix(".tmp")
+    torch.save(payload, temporary)
+    temporary.replace(path)
+
+
+def train_worker(
+    train: TrainWorkerConfig, config: PackingConfig, models: Sequence[ObjectModel], resume: bool = False,
+    progress: bool = True,
+) -> dict[str, Any]:
+    """Run (or resume) stage 1; returns the last log row. Writes OUT/checkpoint.pt, log.csv, curve.png."""
+    out = Path(train.out)
+    out.mkdir(parents=True, exist_ok=True)
+    states = LabelledStates(shard_paths(train.labels), config, models, train.factor, train.temperature)
+    train_ids, validation_ids = split_states(states, train.validation_cases)
+    torch.manual_seed(train.seed)
+    net = PlacementUNet(len(CHANNELS), train.width)
+    optimizer = torch.optim.Adam(net.parameters(), lr=train.learning_rate)
+    rng = np.random.default_rng(train.seed)
+    step, rows = 0, []
+    checkpoint = out / CHECKPOINT_NAME
+    if resume and checkpoint.exists():
+        saved = torch.load(checkpoint, weights_only=False)
+        net.load_state_dict(saved["model"])
+        optimizer.load_state_dict(saved["optimizer"])
+        rng.bit_generator.state = saved["numpy_rng"]
+        torch.set_rng_state(saved["torch_rng"])
+        step, rows = saved["step"], saved["log"]
+    last_save = time.monotonic()
+    start = time.monotonic() - (rows[-1]["seconds"] if rows else 0.0)
+    with tqdm(total=train.steps, initial=step, desc="training worker", unit="step", disable=not progress) as bar:
+        while step < train.steps:
+            picks = rng.choice(train_ids, size=min(train.batch_states, len(train_ids)), replace=False)
+            symmetries = rng.integers(SYMMETRIES, size=len(picks))
+            batch = [states.sample(int(i), int(k)) for i, k in zip(picks, symmetries)]
+            loss = distillation_loss(net, batch)
+            optimizer.zero_grad()
+            loss.backward()
+            optimizer.step()
+            step += 1
+            bar.update()
+            if step % train.log_every == 0 or step == train.steps:
+                rows.append(_log_row(net, states, validation_ids, step, float(loss.detach()), time.monotonic() - start))
+                bar.set_postfix(loss=f"{rows[-1]['train_loss']:.3f}", agree=f"{rows[-1]['validation_agreement']:.2f}")
+            if time.monotonic() - last_save > 60 * train.checkpoint_minutes or step == train.steps:
+                _save(checkpoint, {
+                    "model": net.state_dict(), "optimizer": optimizer.state_dict(), "step": step, "log": rows,
+                    "numpy_rng": rng.bit_generator.state, "torch_rng": torch.get_rng_state(),
+                    "train_config": asdict(train), "channels": CHANNELS,
+                })
+                last_save = time.monotonic()
+    _write_log(out / "log.csv", rows)
+    _plot(out / "curve.png", rows)
+    return rows[-1] if rows else {}
+
+
+def _log_row(net: PlacementUNet, states: LabelledStates, validation: list[int], step: int, loss: float,
+             seconds: float) -> dict[str, float]:
+    samples = [states.sample(i) for i in validation]
+    if samples:
+        with torch.inference_mode():
+            validation_loss = float(distillation_loss(net, samples))
+        agree = agreement(net, samples)
+    else:
+        validation_loss, agree = float("nan"), float("nan")
+    return {"step": step, "train_loss": loss, "validation_loss": validation_loss, "validation_agreement": agree,
+            "seconds": seconds}
+
+
+def _write_log(path: Path, rows: Sequence[dict[str, float]]) -> None:
+    with open(path, "w", newline="") as stream:
+        writer = csv.DictWriter(stream, fieldnames=LOG_FIELDS)
+        writer.writeheader()
+        writer.writerows(rows)
+
+
+def _plot(path: Path, rows: Sequence[dict[str, float]]) -> None:
+    import matplotlib
+
+    matplotlib.use("Agg")
+    from matplotlib import pyplot as plt
+
+    if not rows:
+        return
+    steps = [r["step"] for r in rows]
+    figure, (left, right) = plt.subplots(1, 2, figsize=(9, 3.5))
+    left.plot(steps, [r["train_loss"] for r in rows], label="train")
+    left.plot(steps, [r["validation_loss"] for r in rows], label="validation")
+    left.set(xlabel="step", ylabel="distillation loss")
+    left.legend()
+    right.plot(steps, [r["validation_agreement"] for r in rows])
+    right.set(xlabel="step", ylabel="first choice = teacher's", ylim=(0, 1))
+    figure.tight_layout()
+    figure.savefig(path, dpi=100)
+    plt.close(figure)

@@ -1,0 +1,118 @@
+"""The learned worker (`pp`): the U-Net re-ranks HM's best candidates.
+
+HM's search (all orientations at HM's resolution, legal placements only, exact
+landing height at box resolution) proposes its top `candidates` placements; the
+U-Net scores the planes of their orientations (student_inputs) and the
+highest-scored candidate is placed. So illegal cells are never chosen (only
+legal candidates are scored) and z is Eq. 1 at full resolution. Inference runs
+in torch.inference_mode, with bf16 autocast and channels_last where the CPU has
+bf16 support, fp32 otherwise or when PACKING_FP32=1 (the tests).
+"""
+from __future__ import annotations
+
+import os
+from dataclasses import dataclass, replace
+from pathlib import Path
+from typing import Any, Sequence
+
+import numpy as np
+import torch
+
+from packing_sim.config import BoxSpec
+
+from packing_planner.geometry.landing import landing_height_map
+from packing_planner.geometry.object_heightmaps import OrientedHeightmaps
+from packing_planner.learning.placement_net import PlacementUNet
+from packing_planner.learning.student_inputs import CHANNELS, orientation_planes
+from packing_planner.policies.base import PlacementCandidates, PlacementChoice
+from packing_planner.policies.methods import CheckpointError
+from packing_planner.policies.placement import HeightmapMinimization
+from packing_planner.settings import HeuristicConfig
+
+
+@dataclass(frozen=True)
+class LoadedWorker:
+    """A trained placement U-Net and how it was trained to be used."""
+
+    net: PlacementUNet
+    factor: int  # working resolution = box resolution / factor
+    candidates: int  # HM candidates it re-ranks
+    bf16: bool  # autocast to bfloat16 at inference
+    path: Path
+
+
+def _bf16_supported() -> bool:
+    return os.environ.get("PACKING_FP32") != "1" and bool(torch.cpu._is_avx512_bf16_supported())
+
+
+def load_worker(path: Path) -> LoadedWorker:
+    """Read a worker checkpoint (training checkpoint or the committed fp16 one); CheckpointError naming the file."""
+    try:
+        saved: Any = torch.load(path, map_location="cpu", weights_only=False)
+    except Exception as err:  # noqa: BLE001 - torch raises many kinds for a corrupt file
+        raise CheckpointError(f"worker checkpoint {path} cannot be read: {err}") from err
+    if not isinstance(saved, dict) or not {"model", "train_config", "channels"} <= set(saved):
+        raise CheckpointError(f"worker checkpoint {path} is not a placement-worker checkpoint "
+                              "(needs model, train_config, channels; write it with `packing train worker`)")
+    if tuple(saved["channels"]) != CHANNELS:
+        raise CheckpointError(f"worker checkpoint {path} was trained on input planes {tuple(saved['channels'])}, "
+                              f"this code builds {CHANNELS}: retrain it")
+    train = saved["train_config"]
+    net = PlacementUNet(len(CHANNELS), int(train["width"]))
+    try:
+        net.load_state_dict({name: tensor.float() for name, tensor in saved["model"].items()})
+    except RuntimeError as err:
+        raise CheckpointError(f"worker checkpoint {path} does not fit a U-Net of width {train['width']}: "
+                              f"{str(err).splitlines()[0]}") from err
+    bf16 = _bf16_supported()
+    net = net.eval().to(memory_format=torch.channels_last) if bf16 else net.eval()
+    return LoadedWorker(net, int(train["factor"]), int(train.get("candidates", 8)), bf16, Path(path))
+
+
+class LearnedPlacement(HeightmapMinimization):
+    """The paper's placement planning module, scoring HM's top candidates (method `bbox-pp`)."""
+
+    name = "pp"
+
+    def __init__(self, box: BoxSpec, heuristics: HeuristicConfig, worker: LoadedWorker) -> None:
+        super().__init__(box, heuristics)
+        self.worker = worker
+
+    def choose(self, box_heightmap: np.ndarray, heightmaps: Sequence[OrientedHeightmaps]) -> PlacementChoice | None:
+        candidates, pooled = self._candidates(box_heightmap, heightmaps)
+        if candidates.score.size == 0:
+            return None
+        choices = [
+            self._refine(box_heightmap, heightmaps, pooled, candidates, k)
+            for k in range(min(self.worker.candidates, candidates.score.size))
+        ]
+        scores = self.score(box_heightmap, choices)
+        best = int(np.argmax(scores))
+        tried = PlacementCandidates(
+            np.array([c.heightmaps.orientation.index for c in choices], dtype=np.int64),
+            np.array([c.row for c in choices], dtype=np.int64),
+            np.array([c.col for c in choices], dtype=np.int64),
+            scores.astype(np.float64),
+        )
+        return replace(choices[best], score=float(scores[best]), candidates=tried)
+
+    def score(self, box_heightmap: np.ndarray, choices: Sequence[PlacementChoice]) -> np.ndarray:
+        """The U-Net's score of each candidate placement."""
+        factor = self.worker.factor
+        orientations = list({id(c.heightmaps): c.heightmaps for c in choices}.values())
+        slot = {id(o): i for i, o in enumerate(orientations)}
+        planes = np.stack([
+            orientation_planes(box_heightmap, o, landing_height_map(box_heightmap, o.levels), self._box, factor)
+            for o in orientations
+        ])
+        tensor = torch.from_numpy(planes)
+        if self.worker.bf16:
+            tensor = tensor.to(memory_format=torch.channels_last)
+        with torch.inference_mode(), torch.autocast("cpu", dtype=torch.bfloat16, enabled=self.worker.bf16):
+            maps = self.worker.net(tensor).float().numpy()
+        return np.array([maps[slot[id(c.heightmaps)], c.row // factor, c.col // factor] for c in choices])
+
+
+def build_placement(config: Any, seed: int, worker: LoadedWorker) -> LearnedPlacement:
+    """PolicyKind.build of `pp`."""
+    return LearnedPlacement(config.box, config.heuristics, worker)

@@ -1,0 +1,58 @@
+"""The learned worker's input planes for one orientation (numpy only; no torch here).
+
+Per orientation, at the worker's working resolution (the box heightmap's
+pixels grouped factor x factor): the box heightmap (block maximum), the
+landing-height map of Eq. 1 (exact at box resolution, then block maximum;
+positions crossing a wall read as the lid), its legal mask (block: any legal
+position), and the object's top and bottom heightmaps in this orientation
+centred on a canvas of the same size (the paper's "crop and alignment").
+Heights are divided by the box height, so every plane lies in [0, 1]. A
+placement's centre pixel (row, col) at box resolution scores at
+(row // factor, col // factor).
+"""
+from __future__ import annotations
+
+import numpy as np
+
+from packing_sim.config import BoxSpec
+
+from packing_planner.geometry.box_heightmap import downsample_max
+from packing_planner.geometry.landing import legal_mask
+from packing_planner.geometry.object_heightmaps import OrientedHeightmaps
+
+CHANNELS = ("box", "landing", "legal", "object_top", "object_bottom")
+
+
+def working_shape(box: BoxSpec, factor: int) -> tuple[int, int]:
+    """Shape of the planes: the box heightmap's, divided by factor (rounded up)."""
+    return -(-box.shape[0] // factor), -(-box.shape[1] // factor)
+
+
+def _canvas(image: np.ndarray, shape: tuple[int, int]) -> np.ndarray:
+    """`image` centred on a zero canvas of `shape` (cropped symmetrically when larger)."""
+    canvas = np.zeros(shape, np.float32)
+    rows, cols = min(image.shape[0], shape[0]), min(image.shape[1], shape[1])
+    top, left = (image.shape[0] - rows) // 2, (image.shape[1] - cols) // 2
+    r0, c0 = (shape[0] - rows) // 2, (shape[1] - cols) // 2
+    canvas[r0 : r0 + rows, c0 : c0 + cols] = image[top : top + rows, left : left + cols]
+    return canvas
+
+
+def orientation_planes(
+    box_heightmap: np.ndarray, oriented: OrientedHeightmaps, landing: np.ndarray, box: BoxSpec, factor: int
+) -> np.ndarray:
+    """float32 (len(CHANNELS), *working_shape) input planes of one orientation; `landing` at box resolution."""
+    shape = working_shape(box, factor)
+    legal = legal_mask(landing, oriented.height, box.height)
+    reachable = np.where(np.isfinite(landing), landing, box.height)
+    footprint = oriented.footprint
+    bottom = np.where(footprint, oriented.bottom, 0.0)
+    planes = np.stack([
+        downsample_max(box_heightmap, factor),
+        downsample_max(reachable, factor),
+        downsample_max(legal.astype(np.float32), factor),
+        _canvas(downsample_max(oriented.top, factor), shape),
+        _canvas(downsample_max(bottom, factor), shape),
+    ])
+    planes[[0, 1, 3, 4]] /= np.float32(box.height)
+    return np.clip(planes, 0.0, 1.0).astype(np.float32)

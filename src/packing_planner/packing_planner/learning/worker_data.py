@@ -1,0 +1,135 @@
+"""Training samples for the learned worker from teacher-labelled shards (see labelling.py).
+
+A sample is one labelled state: the input planes of every orientation the
+teacher tried there, which plane and which cell each tried candidate scores
+at, and the target distribution softmax(teacher score / temperature) over the
+candidates. Planes are built once per state and kept in memory as float16;
+the square box gives 8 free symmetries (4 rotations x mirror), applied to the
+planes and the candidate cells together.
+"""
+from __future__ import annotations
+
+from dataclasses import dataclass
+from functools import lru_cache
+from pathlib import Path
+from typing import Sequence
+
+import numpy as np
+
+from packing_sim.object_model import ObjectInstance, ObjectModel
+
+from packing_planner.geometry.landing import landing_height_map
+from packing_planner.geometry.object_heightmaps import OrientedHeightmaps, instance_heightmaps
+from packing_planner.learning.student_inputs import orientation_planes, working_shape
+from packing_planner.settings import PackingConfig
+
+SYMMETRIES = 8  # k in 0..7: rotate k % 4 quarter turns, then mirror the columns when k >= 4
+
+
+class LabelDataError(ValueError):
+    """Label shards are missing, empty or name objects the pool does not have."""
+
+
+@dataclass(frozen=True)
+class WorkerSample:
+    """One state: planes (k, C, h, w), per candidate its plane index and (row, col) cell, the target."""
+
+    planes: np.ndarray
+    plane: np.ndarray  # (n,) int
+    cell: np.ndarray  # (n, 2) int, at working resolution
+    target: np.ndarray  # (n,) float32, sums to 1
+    case_seed: int
+
+
+def transform(sample: WorkerSample, symmetry: int) -> WorkerSample:
+    """The sample under one of the 8 symmetries of the square (planes and cells together)."""
+    planes, (rows, cols) = sample.planes, sample.planes.shape[-2:]
+    if rows != cols:
+        raise ValueError(f"symmetries need square planes, got {rows}x{cols}")
+    r, c = sample.cell[:, 0].copy(), sample.cell[:, 1].copy()
+    for _ in range(symmetry % 4):  # np.rot90: new[i, j] = old[j, n - 1 - i]
+        planes = np.rot90(planes, 1, axes=(-2, -1))
+        r, c = cols - 1 - c, r
+    if symmetry >= 4:
+        planes = planes[..., ::-1]
+        c = cols - 1 - c
+    return WorkerSample(np.ascontiguousarray(planes), sample.plane, np.stack([r, c], axis=1), sample.target,
+                        sample.case_seed)
+
+
+def shard_paths(labels: str | Path) -> list[Path]:
+    """The case shards of a label folder (OUT/<key>) or of every key folder under it, sorted."""
+    folder = Path(labels)
+    paths = sorted(folder.glob("case*.npz")) or sorted(folder.glob("*/case*.npz"))
+    if not paths:
+        raise LabelDataError(f"no label shards (case*.npz) in {folder} or its subfolders; run `packing label` first")
+    return paths
+
+
+class LabelledStates:
+    """Every labelled state of some shards, as WorkerSamples built on first use."""
+
+    def __init__(
+        self, paths: Sequence[Path], config: PackingConfig, models: Sequence[ObjectModel], factor: int,
+        temperature: float,
+    ) -> None:
+        self.config, self.factor, self.temperature = config, factor, temperature
+        self._models = {model.name: model for model in models}
+        self._states: list[tuple[Path, int]] = []
+        self._arrays: dict[Path, dict[str, np.ndarray]] = {}
+        for path in paths:
+            with np.load(path) as data:
+                arrays = {key: data[key] for key in data.files}
+            unknown = sorted(set(arrays["object_name"]) - set(self._models))
+            if unknown:
+                raise LabelDataError(f"{path} names objects the pool does not have: {', '.join(unknown[:5])}")
+            self._arrays[path] = arrays
+            self._states += [(path, i) for i in range(arrays["scale"].size)]
+        if not self._states:
+            raise LabelDataError(f"the label shards ({len(paths)}) hold no states")
+        self._built: dict[int, WorkerSample] = {}
+        self._heightmaps = lru_cache(maxsize=512)(self._object_heightmaps)
+
+    def __len__(self) -> int:
+        return len(self._states)
+
+    def case_seed(self, index: int) -> int:
+        path, _ = self._states[index]
+        return int(self._arrays[path]["case_seed"])
+
+    def sample(self, index: int, symmetry: int = 0) -> WorkerSample:
+        """State `index` under `symmetry` (planes as float32)."""
+        if index not in self._built:
+            self._built[index] = self._build(index)
+        built = self._built[index]
+        sample = WorkerSample(built.planes.astype(np.float32), built.plane, built.cell, built.target,
+                              built.case_seed)
+        return transform(sample, symmetry) if symmetry else sample
+
+    def _object_heightmaps(self, name: str, scale: float) -> list[OrientedHeightmaps]:
+        return instance_heightmaps(ObjectInstance(0, self._models[name], scale), self.config)
+
+    def _build(self, index: int) -> WorkerSample:
+        path, i = self._states[index]
+        a = self._arrays[path]
+        box = self.config.box
+        box_heightmap = a["box_heightmap"][i].astype(np.float32)
+        by_index = {o.orientation.index: o for o in self._heightmaps(str(a["object_name"][i]), float(a["scale"][i]))}
+        tried = np.isfinite(a["score"][i])
+        orientations = a["orientation_index"][i][tried].astype(int)
+        order = sorted(set(orientations.tolist()))
+        missing = [k for k in order if k not in by_index]
+        if missing:
+            raise LabelDataError(f"{path} state {i}: orientations {missing} are not in the object's set (config differs)")
+        planes = np.stack([
+            orientation_planes(box_heightmap, by_index[k], landing_height_map(box_heightmap, by_index[k].levels),
+                               box, self.factor)
+            for k in order
+        ]).astype(np.float16)
+        scores = a["score"][i][tried].astype(np.float64)
+        weights = np.exp((scores - scores.max()) / self.temperature)
+        cell = np.stack([a["row"][i][tried] // self.factor, a["col"][i][tried] // self.factor], axis=1).astype(int)
+        shape = working_shape(box, self.factor)
+        cell = np.minimum(cell, np.array(shape) - 1)
+        return WorkerSample(planes, np.searchsorted(order, orientations), cell,
+                            (weights / weights.sum()).astype(np.float32), int(a["case_seed"]))

@@ -1,0 +1,130 @@
+"""The learned worker's stage 1: input planes, symmetries, and a tiny distillation run that learns and resumes."""
+import numpy as np
+import pytest
+import trimesh
+
+torch = pytest.importorskip("torch")
+
+from packing_planner.evaluation.cases import load_set  # noqa: E402
+from packing_planner.learning.distillation import CHECKPOINT_NAME, TrainWorkerConfig, train_worker  # noqa: E402
+from packing_planner.learning.labelling import run_labelling  # noqa: E402
+from packing_planner.learning.placement_net import PlacementUNet  # noqa: E402
+from packing_planner.learning.worker_data import LabelledStates, WorkerSample, shard_paths, transform  # noqa: E402
+from packing_planner.settings import HeuristicConfig, PackingConfig  # noqa: E402
+
+CONFIG = PackingConfig(heuristics=HeuristicConfig(teacher_candidates=4))
+
+
+@pytest.fixture(scope="module")
+def labelled(tmp_path_factory):
+    folder = tmp_path_factory.mktemp("objects")
+    for i, extents in enumerate([(0.12, 0.08, 0.05), (0.06, 0.06, 0.09), (0.16, 0.07, 0.04)]):
+        trimesh.creation.box(extents=extents).export(folder / f"box{i}.stl")
+    models = load_set(CONFIG, "all", folder, progress=False)[1]
+    labels = tmp_path_factory.mktemp("labels")
+    run_labelling(CONFIG, models, "all", cases=3, items=6, seed=0, teacher="bbox+hm-settled", out=labels,
+                  workers=1, progress=False)
+    return models, labels
+
+
+def test_a_symmetry_moves_each_candidate_cell_with_the_planes():
+    rng = np.random.default_rng(0)
+    planes = rng.random((2, 5, 9, 9)).astype(np.float32)
+    sample = WorkerSample(planes, np.array([0, 1, 1]), np.array([[1, 2], [8, 0], [4, 7]]), np.ones(3) / 3, 0)
+    for symmetry in range(8):
+        moved = transform(sample, symmetry)
+        for (r, c), (r2, c2), p in zip(sample.cell, moved.cell, sample.plane):
+            assert np.array_equal(planes[p, :, r, c], moved.planes[p, :, r2, c2]), symmetry
+    assert len({transform(sample, k).planes.tobytes() for k in range(8)}) == 8
+
+
+def test_states_have_planes_for_the_tried_orientations_and_the_teacher_target(labelled):
+    models, labels = labelled
+    states = LabelledStates(shard_paths(labels), CONFIG, models, factor=2, temperature=0.002)
+    assert len(states) == 18  # six boxes always fit, three cases
+    sample = states.sample(0)
+    assert sample.planes.shape[1:] == (5, 100, 100) and 0.0 <= sample.planes.min() <= sample.planes.max() <= 1.0
+    assert sample.target.sum() == pytest.approx(1.0) and len(sample.target) == len(sample.plane) <= 4
+    assert np.all(sample.planes[:, 0] == 0)  # the first state is the empty box
+    assert np.all(sample.planes[sample.plane, 2, sample.cell[:, 0], sample.cell[:, 1]] == 1.0)  # tried = legal
+
+
+def test_the_unet_maps_any_size_to_a_score_map_of_that_size():
+    net = PlacementUNet(5, width=4)
+    for size in ((100, 100), (37, 50)):
+        assert net(torch.zeros(3, 5, *size)).shape == (3, *size)
+
+
+def test_tiny_distillation_lowers_the_loss_and_resumes_bit_for_bit(labelled, tmp_path):
+    models, labels = labelled
+    settings = dict(labels=str(labels), width=4, steps=30, batch_states=4, log_every=10, validation_cases=1,
+                    learning_rate=3e-3)
+    straight = TrainWorkerConfig(out=str(tmp_path / "straight"), **settings)
+    train_worker(straight, CONFIG, models, progress=False)
+    log = torch.load(tmp_path / "straight" / CHECKPOINT_NAME, weights_only=False)["log"]
+    assert log[-1]["train_loss"] < log[0]["train_loss"]
+    assert (tmp_path / "straight" / "log.csv").exists() and (tmp_path / "straight" / "curve.png").exists()
+
+    halves = dict(settings, steps=20)
+    stopped = TrainWorkerConfig(out=str(tmp_path / "resumed"), **halves)
+    train_worker(stopped, CONFIG, models, progress=False)
+    train_worker(TrainWorkerConfig(out=str(tmp_path / "resumed"), **settings), CONFIG, models, resume=True,
+                 progress=False)
+    first = torch.load(tmp_path / "straight" / CHECKPOINT_NAME, weights_only=False)["model"]
+    second = torch.load(tmp_path / "resumed" / CHECKPOINT_NAME, weights_only=False)["model"]
+    assert all(torch.equal(first[name], second[name]) for name in first)
+
+
+@pytest.fixture(scope="module")
+def tiny_checkpoint(labelled, tmp_path_factory):
+    models, labels = labelled
+    out = tmp_path_factory.mktemp("tiny-worker")
+    train_worker(TrainWorkerConfig(labels=str(labels), out=str(out), width=4, steps=5, batch_states=4, log_every=5,
+                                   validation_cases=1), CONFIG, models, progress=False)
+    return out / CHECKPOINT_NAME
+
+
+def test_bbox_pp_plans_a_case_with_a_trained_checkpoint(labelled, tiny_checkpoint, monkeypatch):
+    from packing_planner.evaluation.planning import plan_case
+    from packing_sim.case_spec import physics_ready
+    from packing_sim.object_sets import draw_case
+
+    monkeypatch.setenv("PACKING_FP32", "1")
+    models, _ = labelled
+    case = physics_ready(draw_case(models, 5, 2, CONFIG.cases, split="test"), CONFIG)
+    result = plan_case(CONFIG, case, "bbox-pp", seed=2, set_name="all", placement_checkpoint=tiny_checkpoint)
+    try:
+        assert result.plan.metrics.packed == 5
+        assert len(result.plan.placements) == 5
+    finally:
+        result.simulator.close()
+
+
+def test_bad_worker_checkpoints_are_refused_naming_the_file(tiny_checkpoint, tmp_path):
+    from packing_planner.learning.learned_placement import load_worker
+    from packing_planner.policies.methods import CheckpointError, make_method
+
+    with pytest.raises(CheckpointError, match="learned: give the checkpoint"):
+        make_method("bbox-pp", CONFIG)
+    with pytest.raises(CheckpointError, match="not found"):
+        make_method("bbox-pp", CONFIG, placement_checkpoint=tmp_path / "missing.pt")
+    corrupt = tmp_path / "corrupt.pt"
+    corrupt.write_bytes(b"not a checkpoint")
+    with pytest.raises(CheckpointError, match="corrupt.pt cannot be read"):
+        load_worker(corrupt)
+    saved = torch.load(tiny_checkpoint, weights_only=False)
+    wrong = tmp_path / "wrong.pt"
+    torch.save({**saved, "train_config": {**saved["train_config"], "width": 8}}, wrong)
+    with pytest.raises(CheckpointError, match="wrong.pt does not fit a U-Net of width 8"):
+        load_worker(wrong)
+    other = tmp_path / "other.pt"
+    torch.save({"weights": 1}, other)
+    with pytest.raises(CheckpointError, match="not a placement-worker checkpoint"):
+        load_worker(other)
+
+
+def test_the_shipped_training_yaml_equals_the_defaults():
+    from conftest import ROOT
+    from packing_sim.config import load_config
+
+    assert load_config(ROOT / "config" / "train_worker.yaml", TrainWorkerConfig) == TrainWorkerConfig()
