@@ -160,3 +160,14 @@ class AnalyticSimulator:
 
     def scan_heightmap(self):
         return self.heightmap
+
+
+def box_models(folder, config, extents=((0.10, 0.08, 0.05), (0.06, 0.06, 0.06), (0.14, 0.07, 0.04))):
+    """Pool models of cuboid STL files written to `folder`, one per extents (m)."""
+    import trimesh
+
+    from packing_planner.evaluation.cases import load_set
+
+    for i, size in enumerate(extents):
+        trimesh.creation.box(extents=size).export(folder / f"box{i}.stl")
+    return load_set(config, "all", folder, progress=False)[1]

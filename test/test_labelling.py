@@ -1,9 +1,7 @@
 """Teacher-labelled states: one shard per training case, the teacher's choice highest, resumable."""
 import numpy as np
 import pytest
-import trimesh
-
-from packing_planner.evaluation.cases import load_set
+from conftest import box_models
 from packing_planner.learning.labelling import check_teacher, run_labelling
 from packing_planner.settings import HeuristicConfig, PackingConfig
 
@@ -12,10 +10,7 @@ CONFIG = PackingConfig(heuristics=HeuristicConfig(teacher_candidates=3))
 
 @pytest.fixture(scope="module")
 def boxes(tmp_path_factory):
-    folder = tmp_path_factory.mktemp("label-objects")
-    for i, extents in enumerate([(0.10, 0.08, 0.05), (0.06, 0.06, 0.06), (0.14, 0.07, 0.04)]):
-        trimesh.creation.box(extents=extents).export(folder / f"box{i}.stl")
-    return load_set(CONFIG, "all", folder, progress=False)[1]
+    return box_models(tmp_path_factory.mktemp("label-objects"), CONFIG)
 
 
 def test_labelling_writes_a_shard_per_case_and_a_rerun_labels_nothing(boxes, tmp_path, monkeypatch):

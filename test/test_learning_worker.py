@@ -1,11 +1,10 @@
 """The learned worker's stage 1: input planes, symmetries, and a tiny distillation run that learns and resumes."""
 import numpy as np
 import pytest
-import trimesh
+from conftest import box_models
 
 torch = pytest.importorskip("torch")
 
-from packing_planner.evaluation.cases import load_set  # noqa: E402
 from packing_planner.learning.distillation import CHECKPOINT_NAME, TrainWorkerConfig, train_worker  # noqa: E402
 from packing_planner.learning.labelling import run_labelling  # noqa: E402
 from packing_planner.learning.placement_net import PlacementUNet  # noqa: E402
@@ -17,10 +16,8 @@ CONFIG = PackingConfig(heuristics=HeuristicConfig(teacher_candidates=4))
 
 @pytest.fixture(scope="module")
 def labelled(tmp_path_factory):
-    folder = tmp_path_factory.mktemp("objects")
-    for i, extents in enumerate([(0.12, 0.08, 0.05), (0.06, 0.06, 0.09), (0.16, 0.07, 0.04)]):
-        trimesh.creation.box(extents=extents).export(folder / f"box{i}.stl")
-    models = load_set(CONFIG, "all", folder, progress=False)[1]
+    models = box_models(tmp_path_factory.mktemp("objects"), CONFIG,
+                        ((0.12, 0.08, 0.05), (0.06, 0.06, 0.09), (0.16, 0.07, 0.04)))
     labels = tmp_path_factory.mktemp("labels")
     run_labelling(CONFIG, models, "all", cases=3, items=6, seed=0, teacher="bbox+hm-settled", out=labels,
                   workers=1, progress=False)
