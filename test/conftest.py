@@ -9,6 +9,7 @@ ROOT = Path(__file__).resolve().parents[1]
 for package in ("packing_sim", "packing_planner", "packing_msgs_py"):
     sys.path.insert(0, str(ROOT / "src" / package))
 os.environ.setdefault("ROS_AUTOMATIC_DISCOVERY_RANGE", "LOCALHOST")
+os.environ.setdefault("PACKING_FP32", "1")  # the learned policies run in fp32 in tests (bf16 can flip near-ties)
 
 
 @pytest.fixture(scope="session", autouse=True)

@@ -81,12 +81,11 @@ def tiny_checkpoint(labelled, tmp_path_factory):
     return out / CHECKPOINT_NAME
 
 
-def test_bbox_pp_plans_a_case_with_a_trained_checkpoint(labelled, tiny_checkpoint, monkeypatch):
+def test_bbox_pp_plans_a_case_with_a_trained_checkpoint(labelled, tiny_checkpoint):
     from packing_planner.evaluation.planning import plan_case
     from packing_sim.case_spec import physics_ready
     from packing_sim.object_sets import draw_case
 
-    monkeypatch.setenv("PACKING_FP32", "1")
     models, _ = labelled
     case = physics_ready(draw_case(models, 5, 2, CONFIG.cases, split="test"), CONFIG)
     result = plan_case(CONFIG, case, "bbox-pp", seed=2, set_name="all", placement_checkpoint=tiny_checkpoint)

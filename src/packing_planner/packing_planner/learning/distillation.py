@@ -8,6 +8,8 @@ softmax(score / temperature) over that state's candidates. Validation states
 come from held-out training cases (never the benchmark's test cases): their
 loss and how often the student's first choice is the teacher's.
 
+Steps run with bf16 autocast and channels_last where the CPU supports bf16
+(2-3 x faster here), fp32 otherwise or with PACKING_FP32=1 (the tests).
 Resumable bit for bit: a checkpoint (every `checkpoint_minutes` and at the
 end) holds the model, Adam's state, the step and both random generators; the
 CSV log and a PNG learning curve sit beside it.
@@ -26,7 +28,7 @@ from tqdm import tqdm
 
 from packing_sim.object_model import ObjectModel
 
-from packing_planner.learning.placement_net import PlacementUNet
+from packing_planner.learning.placement_net import PlacementUNet, bf16_supported
 from packing_planner.learning.student_inputs import CHANNELS
 from packing_planner.learning.worker_data import SYMMETRIES, LabelledStates, WorkerSample, shard_paths
 from packing_planner.settings import PackingConfig
@@ -108,6 +110,9 @@ def train_worker(
     train_ids, validation_ids = split_states(states, train.validation_cases)
     torch.manual_seed(train.seed)
     net = PlacementUNet(len(CHANNELS), train.width)
+    bf16 = bf16_supported()
+    if bf16:
+        net = net.to(memory_format=torch.channels_last)
     optimizer = torch.optim.Adam(net.parameters(), lr=train.learning_rate)
     rng = np.random.default_rng(train.seed)
     step, rows = 0, []
@@ -126,7 +131,8 @@ def train_worker(
             picks = rng.choice(train_ids, size=min(train.batch_states, len(train_ids)), replace=False)
             symmetries = rng.integers(SYMMETRIES, size=len(picks))
             batch = [states.sample(int(i), int(k)) for i, k in zip(picks, symmetries)]
-            loss = distillation_loss(net, batch)
+            with torch.autocast("cpu", dtype=torch.bfloat16, enabled=bf16):
+                loss = distillation_loss(net, batch)
             optimizer.zero_grad()
             loss.backward()
             optimizer.step()

@@ -10,7 +10,6 @@ bf16 support, fp32 otherwise or when PACKING_FP32=1 (the tests).
 """
 from __future__ import annotations
 
-import os
 from dataclasses import dataclass, replace
 from pathlib import Path
 from typing import Any, Sequence
@@ -22,7 +21,7 @@ from packing_sim.config import BoxSpec
 
 from packing_planner.geometry.landing import landing_height_map
 from packing_planner.geometry.object_heightmaps import OrientedHeightmaps
-from packing_planner.learning.placement_net import PlacementUNet
+from packing_planner.learning.placement_net import PlacementUNet, bf16_supported
 from packing_planner.learning.student_inputs import CHANNELS, orientation_planes
 from packing_planner.policies.base import PlacementCandidates, PlacementChoice
 from packing_planner.policies.methods import CheckpointError
@@ -39,10 +38,6 @@ class LoadedWorker:
     candidates: int  # HM candidates it re-ranks
     bf16: bool  # autocast to bfloat16 at inference
     path: Path
-
-
-def _bf16_supported() -> bool:
-    return os.environ.get("PACKING_FP32") != "1" and bool(torch.cpu._is_avx512_bf16_supported())
 
 
 def load_worker(path: Path) -> LoadedWorker:
@@ -64,7 +59,7 @@ def load_worker(path: Path) -> LoadedWorker:
     except RuntimeError as err:
         raise CheckpointError(f"worker checkpoint {path} does not fit a U-Net of width {train['width']}: "
                               f"{str(err).splitlines()[0]}") from err
-    bf16 = _bf16_supported()
+    bf16 = bf16_supported()
     net = net.eval().to(memory_format=torch.channels_last) if bf16 else net.eval()
     return LoadedWorker(net, int(train["factor"]), int(train.get("candidates", 8)), bf16, Path(path))
 

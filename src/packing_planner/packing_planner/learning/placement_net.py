@@ -7,6 +7,8 @@ matches each skip's size). Architecture only: training lives in distillation.py.
 """
 from __future__ import annotations
 
+import os
+
 import torch
 from torch import nn
 from torch.nn import functional as F
@@ -48,3 +50,8 @@ class PlacementUNet(nn.Module):
             x = F.interpolate(x, size=skip.shape[-2:], mode="nearest")
             x = block(torch.cat([x, skip], dim=1))
         return self.head(x)[:, 0]
+
+
+def bf16_supported() -> bool:
+    """bf16 autocast pays off here (the CPU has bf16 instructions) and PACKING_FP32=1 does not forbid it."""
+    return os.environ.get("PACKING_FP32") != "1" and bool(torch.cpu._is_avx512_bf16_supported())
