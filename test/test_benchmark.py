@@ -73,8 +73,8 @@ def test_benchmark_cli_writes_json_and_plot(tiny_set, tmp_path, capsys):
 
 
 def test_benchmark_rejects_unknown_methods_before_working(tiny_set, capsys):
-    assert main(["benchmark", "--objects", str(tiny_set), "--methods", "random,bbox-pp"]) == 2
-    assert "unknown method 'bbox-pp'" in capsys.readouterr().err
+    assert main(["benchmark", "--objects", str(tiny_set), "--methods", "random,bbox-sp"]) == 2
+    assert "unknown method 'bbox-sp'" in capsys.readouterr().err
 
 
 def test_paired_differences_match_a_hand_computation():

@@ -313,7 +313,8 @@ def test_legal_mask_checks_walls_and_lid():
 def test_a_top_exactly_at_the_lid_is_not_over_it():
     assert not over_lid(0.30, 0.30)
     assert not over_lid(0.1 + 0.2, 0.30)
-    assert over_lid(0.30 + 1e-6, 0.30)
+    assert not over_lid(float(np.float32(0.30)) + 6e-8, 0.30)  # a float32 sum at the lid
+    assert over_lid(0.30 + 2e-6, 0.30)
 
 
 def test_placement_pose_round_trip_puts_the_mesh_where_planned():

@@ -5,7 +5,7 @@ import numpy as np
 import pytest
 
 from packing_planner.evaluation.episode import PolicyPlacer
-from packing_planner.policies.methods import NODE_PLACEMENTS, PLACEMENTS, make_method
+from packing_planner.policies.methods import PLACEMENTS, make_method, node_placements
 from packing_planner.policies.physics_teachers import CheckedHM, SettledHM
 from packing_planner.policies.placement import HeightmapMinimization
 from packing_planner.settings import HeuristicConfig, PackingConfig
@@ -79,7 +79,7 @@ def test_teachers_need_the_simulator_and_the_worker_node_does_not_serve_them():
         PolicyPlacer(policy, {}, BOX.pixel_size)
     with pytest.raises(TypeError, match="choose_with_trials"):
         policy.choose(*_scene())
-    assert {"hm-check", "hm-settled"} <= set(PLACEMENTS) and not {"hm-check", "hm-settled"} & set(NODE_PLACEMENTS)
+    assert {"hm-check", "hm-settled"} <= set(PLACEMENTS) and not {"hm-check", "hm-settled"} & set(node_placements())
     with pytest.raises(ValueError, match="teacher_candidates"):
         SettledHM(BOX, HeuristicConfig(teacher_candidates=0))
 

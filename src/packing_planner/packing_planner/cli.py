@@ -20,11 +20,11 @@ from packing_sim.config import ConfigError
 from packing_planner.settings import PackingConfig, load_config
 from packing_planner.policies.methods import (
     BEST_HEURISTIC,
-    NODE_PLACEMENTS,
     SEQUENCES,
     UnknownMethodError,
     method_factories,
     method_parts,
+    node_placements,
 )
 
 LOG = logging.getLogger("packing")
@@ -231,7 +231,7 @@ def cmd_bench_ros(args: argparse.Namespace) -> int:
 def _add_ros_parsers(sub) -> None:
     p = sub.add_parser("bringup", help="start sim_node, worker_node and manager_node and supervise them")
     p.add_argument("--params", help="PackingConfig YAML for every node (default: built-in = config/packing.yaml)")
-    p.add_argument("--placement-policy", choices=tuple(NODE_PLACEMENTS))
+    p.add_argument("--placement-policy", choices=tuple(node_placements()))
     p.add_argument("--sequence-policy", choices=tuple(SEQUENCES))
     p.add_argument("--call-timeout", type=float, help="s, the manager's per-call timeout (default 30)")
     p.add_argument("-p", "--param", action="append", default=[], metavar="NAME:=VALUE",

@@ -80,8 +80,9 @@ PLACEMENTS: dict[str, PolicyKind[PlacementPolicy]] = {
     "pp": PolicyKind(_learned("build_placement"), load=_learned("load_worker")),
 }
 
-# What the worker node serves: the physics teachers need the in-process simulator.
-NODE_PLACEMENTS = {name: kind for name, kind in PLACEMENTS.items() if not kind.needs_simulator}
+def node_placements() -> dict[str, PolicyKind[PlacementPolicy]]:
+    """The placement policies the worker node serves: all but the physics teachers (they need the simulator)."""
+    return {name: kind for name, kind in PLACEMENTS.items() if not kind.needs_simulator}
 
 BEST_HEURISTIC = "stable-hm"  # the demo's and the nodes' default method (highest J in the benchmark)
 

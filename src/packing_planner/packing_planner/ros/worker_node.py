@@ -36,11 +36,11 @@ from packing_planner.geometry.object_heightmaps import OrientedHeightmaps, orien
 from packing_planner.geometry.orientations import orientation_set
 from packing_planner.policies.base import PlacementPolicy
 from packing_planner.policies.methods import (
-    NODE_PLACEMENTS,
     PLACEMENTS,
     CheckpointError,
     NodePolicies,
     UnknownMethodError,
+    node_placements,
 )
 from packing_planner.ros.remote import catalog_instance
 
@@ -62,7 +62,7 @@ class PlacementWorker:
         self, config: PackingConfig, default_policy: str, cache_size: int = 200, checkpoint: str | None = None
     ) -> None:
         self.config = config
-        self.policies = NodePolicies("placement", NODE_PLACEMENTS, default_policy, checkpoint)
+        self.policies = NodePolicies("placement", node_placements(), default_policy, checkpoint)
         self.cache_size = max(1, cache_size)
         self._orientations = orientation_set(config.orientations)
         self._heightmaps: OrderedDict[tuple[str, float], list[OrientedHeightmaps]] = OrderedDict()
@@ -110,7 +110,7 @@ class PlacementWorker:
 
     def policy(self, name: str, seed: int, episode_id: str) -> PlacementPolicy:
         """The policy instance of (episode_id, name, seed); episode_id "" is the long-lived one."""
-        if name in PLACEMENTS and name not in NODE_PLACEMENTS:
+        if name in PLACEMENTS and name not in node_placements():
             raise PlacementRequestError(
                 f"placement policy {name!r} checks its candidates in the simulator, which this node does not "
                 "have: run it in-process (packing plan / packing benchmark)"
@@ -136,7 +136,8 @@ class WorkerNode(Node):
         super().__init__("worker_node")
         config = declare_config_parameters(self, PackingConfig)
         policy = declare_node_parameter(
-            self, "placement_policy", "hm", f"placement policy when a request names none: {', '.join(NODE_PLACEMENTS)}"
+            self, "placement_policy", "hm",
+            f"placement policy when a request names none: {', '.join(node_placements())}",
         )
         cache_size = declare_node_parameter(
             self, "heightmap_cache_size", 200, "objects whose per-orientation heightmaps are cached (LRU)"
