@@ -84,7 +84,7 @@ def node_placements() -> dict[str, PolicyKind[PlacementPolicy]]:
     """The placement policies the worker node serves: all but the physics teachers (they need the simulator)."""
     return {name: kind for name, kind in PLACEMENTS.items() if not kind.needs_simulator}
 
-BEST_HEURISTIC = "stable-hm"  # the demo's and the nodes' default method (highest J in the benchmark)
+BEST_HEURISTIC = "volume+hm"  # the demo's and the nodes' default: the highest J without physics (README Results)
 
 METHODS: dict[str, tuple[str, str]] = {
     "random": ("random", "random"),
