@@ -27,7 +27,8 @@ def labelled(tmp_path_factory):
 def test_a_symmetry_moves_each_candidate_cell_with_the_planes():
     rng = np.random.default_rng(0)
     planes = rng.random((2, 5, 9, 9)).astype(np.float32)
-    sample = WorkerSample(planes, np.array([0, 1, 1]), np.array([[1, 2], [8, 0], [4, 7]]), np.ones(3) / 3, 0)
+    sample = WorkerSample(planes, np.array([0, 1, 1]), np.array([[1, 2], [8, 0], [4, 7]]), np.ones(3) / 3, 0,
+                          np.array([1.0, 0.0, 1.0]))
     for symmetry in range(8):
         moved = transform(sample, symmetry)
         for (r, c), (r2, c2), p in zip(sample.cell, moved.cell, sample.plane):
@@ -124,3 +125,20 @@ def test_the_shipped_training_yaml_equals_the_defaults():
     from packing_sim.config import load_config
 
     assert load_config(ROOT / "config" / "train_worker.yaml", TrainWorkerConfig) == TrainWorkerConfig()
+
+
+def test_the_stability_target_trains_on_each_candidates_settled_flag(labelled, tmp_path):
+    models, labels = labelled
+    states = LabelledStates(shard_paths(labels), CONFIG, models, factor=2, temperature=0.002)
+    assert all(set(np.unique(states.sample(i).stable)) <= {0.0, 1.0} for i in range(len(states)))
+    out = tmp_path / "stability"
+    train_worker(TrainWorkerConfig(labels=str(labels), out=str(out), width=4, steps=20, batch_states=4, log_every=10,
+                                   validation_cases=1, learning_rate=3e-3, target="stability"), CONFIG, models,
+                 progress=False)
+    saved = torch.load(out / CHECKPOINT_NAME, weights_only=False)
+    assert saved["log"][-1]["train_loss"] < saved["log"][0]["train_loss"] or saved["log"][-1]["train_loss"] < 0.1
+    from packing_planner.learning.learned_placement import load_worker
+
+    assert load_worker(out / CHECKPOINT_NAME).target == "stability"
+    with pytest.raises(ValueError, match="target must be"):
+        TrainWorkerConfig(target="height")

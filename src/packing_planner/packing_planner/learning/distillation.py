@@ -54,6 +54,11 @@ class TrainWorkerConfig:
     checkpoint_minutes: float = 5.0
     validation_cases: int = 4  # training cases held out for validation (by case seed)
     candidates: int = 8  # HM candidates the trained worker re-ranks when it plans
+    target: str = "choice"  # "choice" (the teacher's pick) or "stability" (each candidate's settled-stable flag)
+
+    def __post_init__(self) -> None:
+        if self.target not in ("choice", "stability"):
+            raise ValueError(f"target must be 'choice' or 'stability', got {self.target!r}")
 
 
 def _scores(net: PlacementUNet, samples: Sequence[WorkerSample]) -> list[torch.Tensor]:
@@ -69,19 +74,33 @@ def _scores(net: PlacementUNet, samples: Sequence[WorkerSample]) -> list[torch.T
     return scores
 
 
-def distillation_loss(net: PlacementUNet, samples: Sequence[WorkerSample]) -> torch.Tensor:
-    """Mean over samples of the cross-entropy between the teacher's and the student's candidate distributions."""
-    losses = [
-        -(torch.from_numpy(s.target) * torch.log_softmax(score, dim=0)).sum()
-        for s, score in zip(samples, _scores(net, samples))
-    ]
+def distillation_loss(net: PlacementUNet, samples: Sequence[WorkerSample], target: str = "choice") -> torch.Tensor:
+    """Mean over samples of the loss against the teacher.
+
+    "choice": cross-entropy between the teacher's and the student's candidate
+    distributions; "stability": binary cross-entropy of each candidate's score
+    (a logit) against whether it settled stable in the teacher's trial.
+    """
+    scores = _scores(net, samples)
+    if target == "stability":
+        losses = [
+            torch.nn.functional.binary_cross_entropy_with_logits(score.float(), torch.from_numpy(s.stable))
+            for s, score in zip(samples, scores)
+        ]
+    else:
+        losses = [-(torch.from_numpy(s.target) * torch.log_softmax(score.float(), dim=0)).sum()
+                  for s, score in zip(samples, scores)]
     return torch.stack(losses).mean()
 
 
-def agreement(net: PlacementUNet, samples: Sequence[WorkerSample]) -> float:
-    """Share of samples whose highest-scored candidate is the teacher's."""
+def agreement(net: PlacementUNet, samples: Sequence[WorkerSample], target: str = "choice") -> float:
+    """"choice": share of samples whose highest-scored candidate is the teacher's; "stability": share of
+    candidates whose predicted stability (logit > 0) is what the teacher's trial found."""
     with torch.inference_mode():
         scores = _scores(net, samples)
+    if target == "stability":
+        hits = np.concatenate([(sc.float().numpy() > 0) == (s.stable > 0.5) for s, sc in zip(samples, scores)])
+        return float(hits.mean())
     return float(np.mean([int(torch.argmax(sc)) == int(np.argmax(s.target)) for s, sc in zip(samples, scores)]))
 
 
@@ -132,14 +151,15 @@ def train_worker(
             symmetries = rng.integers(SYMMETRIES, size=len(picks))
             batch = [states.sample(int(i), int(k)) for i, k in zip(picks, symmetries)]
             with torch.autocast("cpu", dtype=torch.bfloat16, enabled=bf16):
-                loss = distillation_loss(net, batch)
+                loss = distillation_loss(net, batch, train.target)
             optimizer.zero_grad()
             loss.backward()
             optimizer.step()
             step += 1
             bar.update()
             if step % train.log_every == 0 or step == train.steps:
-                rows.append(_log_row(net, states, validation_ids, step, float(loss.detach()), time.monotonic() - start))
+                rows.append(_log_row(net, states, validation_ids, step, float(loss.detach()), time.monotonic() - start,
+                                     train.target))
                 bar.set_postfix(loss=f"{rows[-1]['train_loss']:.3f}", agree=f"{rows[-1]['validation_agreement']:.2f}")
             if time.monotonic() - last_save > 60 * train.checkpoint_minutes or step == train.steps:
                 _save(checkpoint, {
@@ -154,12 +174,12 @@ def train_worker(
 
 
 def _log_row(net: PlacementUNet, states: LabelledStates, validation: list[int], step: int, loss: float,
-             seconds: float) -> dict[str, float]:
+             seconds: float, target: str) -> dict[str, float]:
     samples = [states.sample(i) for i in validation]
     if samples:
         with torch.inference_mode():
-            validation_loss = float(distillation_loss(net, samples))
-        agree = agreement(net, samples)
+            validation_loss = float(distillation_loss(net, samples, target))
+        agree = agreement(net, samples, target)
     else:
         validation_loss, agree = float("nan"), float("nan")
     return {"step": step, "train_loss": loss, "validation_loss": validation_loss, "validation_agreement": agree,
@@ -188,7 +208,7 @@ def _plot(path: Path, rows: Sequence[dict[str, float]]) -> None:
     left.set(xlabel="step", ylabel="distillation loss")
     left.legend()
     right.plot(steps, [r["validation_agreement"] for r in rows])
-    right.set(xlabel="step", ylabel="first choice = teacher's", ylim=(0, 1))
+    right.set(xlabel="step", ylabel="validation agreement with the teacher", ylim=(0, 1))
     figure.tight_layout()
     figure.savefig(path, dpi=100)
     plt.close(figure)

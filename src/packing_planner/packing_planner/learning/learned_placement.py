@@ -3,7 +3,9 @@
 HM's search (all orientations at HM's resolution, legal placements only, exact
 landing height at box resolution) proposes its top `candidates` placements; the
 U-Net scores the planes of their orientations (student_inputs) and the
-highest-scored candidate is placed. So illegal cells are never chosen (only
+highest-scored candidate is placed, or, for a worker trained on the
+"stability" target, the first candidate in HM's order predicted stable (HM's
+own choice when none is). So illegal cells are never chosen (only
 legal candidates are scored) and z is Eq. 1 at full resolution. Inference runs
 in torch.inference_mode, with bf16 autocast and channels_last where the CPU has
 bf16 support, fp32 otherwise or when PACKING_FP32=1 (the tests).
@@ -38,6 +40,7 @@ class LoadedWorker:
     candidates: int  # HM candidates it re-ranks
     bf16: bool  # autocast to bfloat16 at inference
     path: Path
+    target: str = "choice"  # "choice": the highest score wins; "stability": HM's first predicted stable
 
 
 def load_worker(path: Path) -> LoadedWorker:
@@ -61,7 +64,8 @@ def load_worker(path: Path) -> LoadedWorker:
                               f"{str(err).splitlines()[0]}") from err
     bf16 = bf16_supported()
     net = net.eval().to(memory_format=torch.channels_last) if bf16 else net.eval()
-    return LoadedWorker(net, int(train["factor"]), int(train.get("candidates", 8)), bf16, Path(path))
+    return LoadedWorker(net, int(train["factor"]), int(train.get("candidates", 8)), bf16, Path(path),
+                        str(train.get("target", "choice")))
 
 
 class LearnedPlacement(HeightmapMinimization):
@@ -82,7 +86,11 @@ class LearnedPlacement(HeightmapMinimization):
             for k in range(min(self.worker.candidates, candidates.score.size))
         ]
         scores = self.score(box_heightmap, choices)
-        best = int(np.argmax(scores))
+        if self.worker.target == "stability":  # hm-check's rule with predicted stability
+            stable = np.flatnonzero(scores > 0)
+            best = int(stable[0]) if stable.size else 0
+        else:
+            best = int(np.argmax(scores))
         tried = PlacementCandidates(
             np.array([c.heightmaps.orientation.index for c in choices], dtype=np.int64),
             np.array([c.row for c in choices], dtype=np.int64),

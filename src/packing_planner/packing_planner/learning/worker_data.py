@@ -21,6 +21,7 @@ from packing_sim.object_model import ObjectInstance, ObjectModel
 from packing_planner.geometry.landing import landing_height_map
 from packing_planner.geometry.object_heightmaps import OrientedHeightmaps, instance_heightmaps
 from packing_planner.learning.student_inputs import orientation_planes, working_shape
+from packing_planner.policies.physics_teachers import UNSTABLE_PENALTY
 from packing_planner.settings import PackingConfig
 
 SYMMETRIES = 8  # k in 0..7: rotate k % 4 quarter turns, then mirror the columns when k >= 4
@@ -39,6 +40,7 @@ class WorkerSample:
     cell: np.ndarray  # (n, 2) int, at working resolution
     target: np.ndarray  # (n,) float32, sums to 1
     case_seed: int
+    stable: np.ndarray  # (n,) float32: 1 where the candidate settled stable in the teacher's trial
 
 
 def transform(sample: WorkerSample, symmetry: int) -> WorkerSample:
@@ -54,7 +56,7 @@ def transform(sample: WorkerSample, symmetry: int) -> WorkerSample:
         planes = planes[..., ::-1]
         c = cols - 1 - c
     return WorkerSample(np.ascontiguousarray(planes), sample.plane, np.stack([r, c], axis=1), sample.target,
-                        sample.case_seed)
+                        sample.case_seed, sample.stable)
 
 
 def shard_paths(labels: str | Path) -> list[Path]:
@@ -103,7 +105,7 @@ class LabelledStates:
             self._built[index] = self._build(index)
         built = self._built[index]
         sample = WorkerSample(built.planes.astype(np.float32), built.plane, built.cell, built.target,
-                              built.case_seed)
+                              built.case_seed, built.stable)
         return transform(sample, symmetry) if symmetry else sample
 
     def _object_heightmaps(self, name: str, scale: float) -> list[OrientedHeightmaps]:
@@ -132,4 +134,5 @@ class LabelledStates:
         shape = working_shape(box, self.factor)
         cell = np.minimum(cell, np.array(shape) - 1)
         return WorkerSample(planes, np.searchsorted(order, orientations), cell,
-                            (weights / weights.sum()).astype(np.float32), int(a["case_seed"]))
+                            (weights / weights.sum()).astype(np.float32), int(a["case_seed"]),
+                            (scores > -UNSTABLE_PENALTY / 2).astype(np.float32))
