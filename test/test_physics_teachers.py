@@ -103,3 +103,16 @@ def test_a_teacher_plans_a_real_case_and_its_trials_leave_no_trace(make_model):
         assert result.simulator.placed_count == 8  # only the real placements are in the scene
     finally:
         result.simulator.close()
+
+
+
+def test_hm_check_prefers_a_stable_candidate_even_when_hm_scores_differ_by_more_than_the_penalty():
+    rng = np.random.default_rng(2)
+    box = rng.uniform(0.0, 0.12, BOX.shape).astype(np.float32)
+    maps = [cuboid(90, 90, 0.1, 0), cuboid(30, 60, 0.05, 1)]
+    many = HeuristicConfig(teacher_candidates=2000)
+    ranking = HeightmapMinimization(BOX, many).choose(box, maps).candidates
+    k = int(np.flatnonzero(ranking.score[0] - ranking.score > 1.0)[0])  # HM's sums differ by more than 1 here
+    assert k < many.teacher_candidates
+    choice = CheckedHM(BOX, many).choose_with_trials(box, maps, None, ScriptedTrials(stable={k}))
+    assert (choice.row, choice.col) == (ranking.row[k], ranking.col[k])

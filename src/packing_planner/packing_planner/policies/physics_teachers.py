@@ -31,7 +31,7 @@ from packing_planner.policies.placement import HeightmapMinimization
 from packing_planner.settings import HeuristicConfig
 
 
-UNSTABLE_PENALTY = 1.0  # subtracted from an unstable trial's score: below every stable one
+UNSTABLE_PENALTY = 1.0  # an unstable trial scores below -1, under every stable one (those are > -0.1)
 
 
 @dataclass(frozen=True)
@@ -99,8 +99,8 @@ class CheckedHM(_PhysicsCheckedHM):
         return tried[-1].stable
 
     def _score(self, trial: _Trial, rank: int) -> float:
-        """HM's score, unstable ones below every stable one (so HM's choice when none is stable)."""
-        return trial.choice.score - (0.0 if trial.stable else UNSTABLE_PENALTY)
+        """0 for the stable one (the last tried), unstable ones below in HM's order (HM's choice when none is)."""
+        return 0.0 if trial.stable else -UNSTABLE_PENALTY - 1e-3 * rank
 
 
 class SettledHM(_PhysicsCheckedHM):
