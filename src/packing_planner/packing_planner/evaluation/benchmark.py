@@ -75,8 +75,7 @@ def _run_unit(unit: Unit, case: list[ObjectInstance], set_name: str, store: Shar
     heightmaps, heightmap_time = _heightmaps_of(unit, case)
     # fresh copies: no method reuses the level splits and pooled maps another one cached
     fresh = {key: [replace(oriented) for oriented in maps] for key, maps in heightmaps.items()}
-    learned = PLACEMENTS[method_parts(unit.method)[1]].load is not None
-    checkpoint = _worker["worker_checkpoint"] if learned else None
+    checkpoint = _placement_checkpoint(unit.method, _worker["worker_checkpoint"])
     sequence, policy = make_method(unit.method, config, seed=unit.seed, placement_checkpoint=checkpoint)
     plan = PackingPlan(method=unit.method, set_name=set_name, seed=unit.seed, items=len(case))
     start = time.perf_counter()
@@ -96,6 +95,11 @@ def _run_unit(unit: Unit, case: list[ObjectInstance], set_name: str, store: Shar
     if store is not None:
         store.save(unit.case, unit.method, row)
     return row
+
+
+def _placement_checkpoint(method: str, worker_checkpoint: str | Path | None) -> str | Path | None:
+    """The worker checkpoint for a method whose placement is learned; None for a heuristic one."""
+    return worker_checkpoint if PLACEMENTS[method_parts(method)[1]].load is not None else None
 
 
 def check_methods(methods: Sequence[str], baseline: str | None = None) -> None:
@@ -136,8 +140,7 @@ def run_benchmark(
     """
     check_methods(methods, baseline)
     for method in methods:  # a learned method without its checkpoint fails here, before any work
-        method_factories(method, placement_checkpoint=worker_checkpoint
-                         if PLACEMENTS[method_parts(method)[1]].load is not None else None)
+        method_factories(method, placement_checkpoint=_placement_checkpoint(method, worker_checkpoint))
     inputs = shard_inputs(config, models, set_name, items, seed)
     if worker_checkpoint is not None:
         inputs["worker_checkpoint"] = file_digest(worker_checkpoint)
