@@ -39,5 +39,6 @@ def test_labelling_writes_a_shard_per_case_and_a_rerun_labels_nothing(boxes, tmp
 
 def test_a_method_that_tries_nothing_in_physics_is_no_teacher():
     check_teacher("volume+hm-check")
-    with pytest.raises(ValueError, match="no physics teacher"):
+    check_teacher("bestfit+hm")  # a sequence teacher: manager labels
+    with pytest.raises(ValueError, match="is no teacher"):
         check_teacher("bbox-hm")

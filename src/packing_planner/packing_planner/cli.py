@@ -111,6 +111,7 @@ def cmd_benchmark(args: argparse.Namespace) -> int:
     result = run_benchmark(
         config, models, args.set, args.cases, args.items, methods, args.seed, workers=args.workers,
         baseline=args.baseline, out=args.out, worker_checkpoint=args.worker_checkpoint,
+        manager_checkpoint=args.manager_checkpoint,
     )
     print(format_table(result["methods"]))
     if args.baseline:
@@ -127,7 +128,7 @@ def cmd_benchmark(args: argparse.Namespace) -> int:
 
 
 def cmd_label(args: argparse.Namespace) -> int:
-    """Teacher-labelled placement states on training cases, as resumable shards."""
+    """Teacher-labelled states (placement or sequence) on training cases, as resumable shards."""
     from packing_planner.learning.labelling import check_teacher, run_labelling
 
     config = _config(args)
@@ -140,15 +141,21 @@ def cmd_label(args: argparse.Namespace) -> int:
 
 
 def cmd_train(args: argparse.Namespace) -> int:
-    """Stage 1 of the learned worker: distil the teacher's labels into the U-Net."""
-    from packing_planner.learning.distillation import TrainWorkerConfig, train_worker
+    """Distil a teacher's labels: the worker's U-Net (stage 1) or the manager's network."""
     from packing_sim.config import load_config as load_section
 
-    train = load_section(args.config, TrainWorkerConfig) if args.config else TrainWorkerConfig()
+    if args.role == "manager":
+        from packing_planner.learning.manager_training import TrainManagerConfig as TrainConfig
+        from packing_planner.learning.manager_training import train_manager as train_function
+    else:
+        from packing_planner.learning.distillation import TrainWorkerConfig as TrainConfig
+        from packing_planner.learning.distillation import train_worker as train_function
+
+    train = load_section(args.config, TrainConfig) if args.config else TrainConfig()
     config = load_config(args.packing_config)
     _pool, models = _load(config, argparse.Namespace(set="all", objects=args.objects, mesh_scale=args.mesh_scale,
                                                      workers=args.workers))
-    last = train_worker(train, config, models, resume=args.resume)
+    last = train_function(train, config, models, resume=args.resume)
     print(f"step {last.get('step')}: train loss {last.get('train_loss', float('nan')):.4f}, validation agreement "
           f"{last.get('validation_agreement', float('nan')):.3f}; checkpoint, log.csv and curve.png in {train.out}")
     return 0
@@ -302,22 +309,24 @@ def build_parser() -> argparse.ArgumentParser:
     p.add_argument("--json", default="benchmark.json")
     p.add_argument("--png", help="plot path (default: next to the JSON)")
     p.add_argument("--worker-checkpoint", help="checkpoint of the learned placement policy (methods ending in pp)")
+    p.add_argument("--manager-checkpoint", help="checkpoint of the learned sequence policy (methods starting sp)")
     _add_common(p)
     p.set_defaults(func=cmd_benchmark)
 
-    p = sub.add_parser("label", help="label placement states with a physics teacher (training cases, resumable)")
+    p = sub.add_parser("label", help="label states with a teacher: a physics placement teacher (worker labels) or a sequence teacher "
+                            "(manager labels); training cases, resumable")
     p.add_argument("--set", default="hard", choices=("easy", "hard", "all"))
     p.add_argument("--cases", type=int, default=100, help="training cases (seeds SEED.. of the training stream)")
     p.add_argument("--items", type=int, default=50)
     p.add_argument("--seed", type=int, default=0)
-    p.add_argument("--teacher", default="bbox+hm-settled", help="SEQUENCE+PLACEMENT with a physics teacher placement")
+    p.add_argument("--teacher", default="bbox+hm-settled", help="SEQUENCE+PLACEMENT: PLACEMENT hm-check/hm-settled (worker) or SEQUENCE bestfit (manager)")
     p.add_argument("--out", default="out/labels", metavar="DIR", help="shard folder; a rerun skips finished cases")
     _add_common(p)
     p.set_defaults(func=cmd_label)
 
-    p = sub.add_parser("train", help="train a learned policy (worker: stage 1, distilling the teacher's labels)")
-    p.add_argument("role", choices=("worker",))
-    p.add_argument("--config", help="training YAML (default: config/train_worker.yaml's values)")
+    p = sub.add_parser("train", help="train a learned policy by distilling a teacher's labels (worker or manager)")
+    p.add_argument("role", choices=("worker", "manager"))
+    p.add_argument("--config", help="training YAML (default: config/train_ROLE.yaml's values)")
     p.add_argument("--packing-config", help="packing YAML the labels were made with (default: built-in)")
     p.add_argument("--resume", action="store_true", help="continue from the checkpoint in the output folder")
     p.add_argument("--objects", help="the objects folder the labels were made from (default: the pool)")

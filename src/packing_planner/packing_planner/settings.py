@@ -56,6 +56,7 @@ class HeuristicConfig:
     stable_min_support: int = 3  # contact pixels needed for a support polygon
     stable_min_tilt: float = 0.2  # rad the object must tilt before its centre of mass leaves the support
     teacher_candidates: int = 8  # HM-ranked candidates the physics teachers try in the simulator
+    bestfit_candidates: int = 10  # objects (largest bounding box first) the bestfit sequence teacher scores
 
 
 @dataclass(frozen=True)

@@ -34,7 +34,7 @@ from packing_planner.evaluation.cases import prepare_case
 from packing_planner.evaluation.episode import PolicyPlacer, case_heightmaps, run_episode
 from packing_planner.evaluation.shards import ShardStore, shard_inputs
 from packing_planner.evaluation.statistics import paired_differences, summarize
-from packing_planner.policies.methods import PLACEMENTS, make_method, method_factories, method_parts
+from packing_planner.policies.methods import PLACEMENTS, SEQUENCES, make_method, method_factories, method_parts
 from packing_sim.mesh_cache import file_digest
 
 WORKER_START_METHOD = "spawn"  # see the module docstring
@@ -52,9 +52,10 @@ class Unit:
 _worker: dict[str, Any] = {}
 
 
-def _init_worker(config: PackingConfig, worker_checkpoint: str | None = None) -> None:
+def _init_worker(config: PackingConfig, worker_checkpoint: str | None = None,
+                 manager_checkpoint: str | None = None) -> None:
     _worker["config"] = config
-    _worker["worker_checkpoint"] = worker_checkpoint
+    _worker["checkpoints"] = (manager_checkpoint, worker_checkpoint)
     _worker["simulator"] = PackingSimulator(config.box, config.sim)
     _worker["heightmaps"] = (None, {}, 0.0)  # (case index, maps, seconds) of the last case seen
 
@@ -75,8 +76,9 @@ def _run_unit(unit: Unit, case: list[ObjectInstance], set_name: str, store: Shar
     heightmaps, heightmap_time = _heightmaps_of(unit, case)
     # fresh copies: no method reuses the level splits and pooled maps another one cached
     fresh = {key: [replace(oriented) for oriented in maps] for key, maps in heightmaps.items()}
-    checkpoint = _placement_checkpoint(unit.method, _worker["worker_checkpoint"])
-    sequence, policy = make_method(unit.method, config, seed=unit.seed, placement_checkpoint=checkpoint)
+    manager, worker = method_checkpoints(unit.method, *_worker["checkpoints"])
+    sequence, policy = make_method(unit.method, config, seed=unit.seed, sequence_checkpoint=manager,
+                                   placement_checkpoint=worker)
     plan = PackingPlan(method=unit.method, set_name=set_name, seed=unit.seed, items=len(case))
     start = time.perf_counter()
     simulator.reset()
@@ -97,9 +99,12 @@ def _run_unit(unit: Unit, case: list[ObjectInstance], set_name: str, store: Shar
     return row
 
 
-def _placement_checkpoint(method: str, worker_checkpoint: str | Path | None) -> str | Path | None:
-    """The worker checkpoint for a method whose placement is learned; None for a heuristic one."""
-    return worker_checkpoint if PLACEMENTS[method_parts(method)[1]].load is not None else None
+def method_checkpoints(method: str, manager_checkpoint: str | Path | None, worker_checkpoint: str | Path | None
+                       ) -> tuple[str | Path | None, str | Path | None]:
+    """(sequence, placement) checkpoints of a method: each one only where that policy is learned."""
+    sequence, placement = method_parts(method)
+    return (manager_checkpoint if SEQUENCES[sequence].load is not None else None,
+            worker_checkpoint if PLACEMENTS[placement].load is not None else None)
 
 
 def check_methods(methods: Sequence[str], baseline: str | None = None) -> None:
@@ -131,19 +136,23 @@ def run_benchmark(
     baseline: str | None = None,
     out: str | Path | None = None,
     worker_checkpoint: str | Path | None = None,
+    manager_checkpoint: str | Path | None = None,
 ) -> dict[str, Any]:
     """Run every method on `cases` test cases drawn from `models`; returns the JSON-ready result.
 
     With `out`, finished units are read from and written to shards under it
     (see shards.py), so the same call again runs nothing and returns the same result.
-    `worker_checkpoint` is the learned placement policy's (methods ending in `pp`).
+    `worker_checkpoint` is the learned placement policy's (methods ending in `pp`),
+    `manager_checkpoint` the learned sequence policy's (methods starting with `sp`).
     """
     check_methods(methods, baseline)
     for method in methods:  # a learned method without its checkpoint fails here, before any work
-        method_factories(method, placement_checkpoint=_placement_checkpoint(method, worker_checkpoint))
+        method_factories(method, *method_checkpoints(method, manager_checkpoint, worker_checkpoint))
     inputs = shard_inputs(config, models, set_name, items, seed)
     if worker_checkpoint is not None:
         inputs["worker_checkpoint"] = file_digest(worker_checkpoint)
+    if manager_checkpoint is not None:
+        inputs["manager_checkpoint"] = file_digest(manager_checkpoint)
     store = ShardStore(out, inputs) if out is not None else None
     units = [Unit(case, seed + case, method) for case in range(cases) for method in methods]
     rows = {unit: store.load(unit.case, unit.method) for unit in units} if store else {}
@@ -157,7 +166,8 @@ def run_benchmark(
               disable=not progress) as bar:
         if pending:
             rows.update(_run_units(pending, prepared, config, set_name, store, workers, bar,
-                                   None if worker_checkpoint is None else str(worker_checkpoint)))
+                                   None if worker_checkpoint is None else str(worker_checkpoint),
+                                   None if manager_checkpoint is None else str(manager_checkpoint)))
     ordered = [rows[unit] for unit in units]
     return {
         "methods": summarize(ordered, methods),
@@ -186,6 +196,7 @@ def _run_units(
     workers: int,
     bar: tqdm,
     worker_checkpoint: str | None = None,
+    manager_checkpoint: str | None = None,
 ) -> dict[Unit, dict[str, Any]]:
     """Rows of `units`, run in `workers` processes; with a store, the rows as read back from their shards.
 
@@ -194,7 +205,8 @@ def _run_units(
     """
     context = multiprocessing.get_context(WORKER_START_METHOD)
     slots = [
-        ProcessPoolExecutor(1, mp_context=context, initializer=_init_worker, initargs=(config, worker_checkpoint))
+        ProcessPoolExecutor(1, mp_context=context, initializer=_init_worker,
+                            initargs=(config, worker_checkpoint, manager_checkpoint))
         for _ in range(max(1, min(workers, len(units))))
     ]
     previous_case: list[int | None] = [None] * len(slots)

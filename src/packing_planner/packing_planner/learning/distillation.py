@@ -16,7 +16,6 @@ CSV log and a PNG learning curve sit beside it.
 """
 from __future__ import annotations
 
-import csv
 import time
 from dataclasses import asdict, dataclass
 from pathlib import Path
@@ -30,6 +29,7 @@ from packing_sim.object_model import ObjectModel
 
 from packing_planner.learning.placement_net import PlacementUNet, bf16_supported
 from packing_planner.learning.student_inputs import CHANNELS
+from packing_planner.learning.training_io import plot_curve, save_checkpoint, write_log
 from packing_planner.learning.worker_data import SYMMETRIES, LabelledStates, WorkerSample, shard_paths
 from packing_planner.settings import PackingConfig
 
@@ -112,12 +112,6 @@ def split_states(states: LabelledStates, validation_cases: int) -> tuple[list[in
     return train, [i for i in range(len(states)) if states.case_seed(i) in held]
 
 
-def _save(path: Path, payload: dict[str, Any]) -> None:
-    temporary = path.with_suffix(".tmp")
-    torch.save(payload, temporary)
-    temporary.replace(path)
-
-
 def train_worker(
     train: TrainWorkerConfig, config: PackingConfig, models: Sequence[ObjectModel], resume: bool = False,
     progress: bool = True,
@@ -162,14 +156,15 @@ def train_worker(
                                      train.target))
                 bar.set_postfix(loss=f"{rows[-1]['train_loss']:.3f}", agree=f"{rows[-1]['validation_agreement']:.2f}")
             if time.monotonic() - last_save > 60 * train.checkpoint_minutes or step == train.steps:
-                _save(checkpoint, {
+                save_checkpoint(checkpoint, {
                     "model": net.state_dict(), "optimizer": optimizer.state_dict(), "step": step, "log": rows,
                     "numpy_rng": rng.bit_generator.state, "torch_rng": torch.get_rng_state(),
                     "train_config": asdict(train), "channels": CHANNELS,
                 })
                 last_save = time.monotonic()
-    _write_log(out / "log.csv", rows)
-    _plot(out / "curve.png", rows)
+    write_log(out / "log.csv", rows, LOG_FIELDS)
+    plot_curve(out / "curve.png", rows, "distillation loss",
+               [("validation_agreement", "validation agreement with the teacher")])
     return rows[-1] if rows else {}
 
 
@@ -184,31 +179,3 @@ def _log_row(net: PlacementUNet, states: LabelledStates, validation: list[int], 
         validation_loss, agree = float("nan"), float("nan")
     return {"step": step, "train_loss": loss, "validation_loss": validation_loss, "validation_agreement": agree,
             "seconds": seconds}
-
-
-def _write_log(path: Path, rows: Sequence[dict[str, float]]) -> None:
-    with open(path, "w", newline="") as stream:
-        writer = csv.DictWriter(stream, fieldnames=LOG_FIELDS)
-        writer.writeheader()
-        writer.writerows(rows)
-
-
-def _plot(path: Path, rows: Sequence[dict[str, float]]) -> None:
-    import matplotlib
-
-    matplotlib.use("Agg")
-    from matplotlib import pyplot as plt
-
-    if not rows:
-        return
-    steps = [r["step"] for r in rows]
-    figure, (left, right) = plt.subplots(1, 2, figsize=(9, 3.5))
-    left.plot(steps, [r["train_loss"] for r in rows], label="train")
-    left.plot(steps, [r["validation_loss"] for r in rows], label="validation")
-    left.set(xlabel="step", ylabel="distillation loss")
-    left.legend()
-    right.plot(steps, [r["validation_agreement"] for r in rows])
-    right.set(xlabel="step", ylabel="validation agreement with the teacher", ylim=(0, 1))
-    figure.tight_layout()
-    figure.savefig(path, dpi=100)
-    plt.close(figure)

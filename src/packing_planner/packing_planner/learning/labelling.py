@@ -1,12 +1,19 @@
-"""Teacher-labelled placement states for the learned worker, as resumable shards.
+"""Teacher-labelled states for the learned worker and the learned manager, as resumable shards.
 
-A teacher (a physics-checked HM, see policies.physics_teachers) packs training
-cases (the training seed stream, never the benchmark's test cases); every
-decision it makes becomes one labelled state: the box heightmap it saw, the
-object (model name, scale, instance id: its per-orientation heightmaps are
-recomputed from the pool when training), the candidates the teacher tried
-(orientation index, row, col) with its scores (higher is better, the teacher's
-choice highest) and the step's reward terms. One shard per case,
+A teacher packs training cases (the training seed stream, never the
+benchmark's test cases); every decision it makes becomes one labelled state.
+
+- Worker labels (a physics-checked HM placement, see policies.physics_teachers):
+  the box heightmap it saw, the object (model name, scale, instance id: its
+  per-orientation heightmaps are recomputed from the pool when training), the
+  candidates the teacher tried (orientation index, row, col) with its scores
+  (higher is better, the teacher's choice highest) and the step's reward terms.
+- Manager labels (a sequence teacher, see policies.sequence_teachers): the box
+  heightmap, the top-K candidate objects in slot order (name, scale, instance
+  id: their views are recomputed when training), the teacher's score per slot
+  (-inf where it scored none), the slot packed and the step's reward terms.
+
+Which kind a teacher writes follows from the teacher. One shard per case,
 OUT/<key>/case<NNNN>.npz, written atomically; the key hashes the config, the
 set's models, items, base seed and the teacher, so a rerun resumes and other
 arguments never mix in.
@@ -33,11 +40,12 @@ from packing_planner.evaluation.cases import prepare_case
 from packing_planner.evaluation.episode import PolicyPlacer, StepAction, case_heightmaps, run_episode
 from packing_planner.evaluation.rewards import StepReward
 from packing_planner.evaluation.shards import shard_inputs
-from packing_planner.policies.methods import PLACEMENTS, make_method, method_parts
+from packing_planner.policies.methods import PLACEMENTS, SEQUENCES, make_method, method_parts
 from packing_planner.policies.state import PackingState
 from packing_planner.settings import PackingConfig
 
 LABEL_FORMAT = 1  # bump when a shard's arrays change
+WORKER, MANAGER = "worker", "manager"
 _worker: dict[str, Any] = {}
 
 
@@ -65,18 +73,54 @@ class _Recorder:
         })
 
 
+@dataclass
+class _SequenceRecorder:
+    """run_episode observer: one labelled manager state per decision, with the sequence teacher's slot scores."""
+
+    teacher: Any  # a sequence teacher: .scores maps instance id -> score of its last ranking
+    rows: list[dict[str, Any]] = field(default_factory=list)
+
+    def __call__(self, state: PackingState, action: StepAction, reward: StepReward, next_state: PackingState) -> None:
+        slots = [candidate.instance for candidate in state.candidates]
+        ids = [obj.instance_id for obj in slots]
+        if action.instance.instance_id not in ids:
+            return  # packed from outside the top K (every slot had no room): no label for the manager
+        self.rows.append({
+            "box_heightmap": state.box_heightmap.astype(np.float16),
+            "object_name": [obj.model.name for obj in slots],
+            "scale": [obj.scale for obj in slots],
+            "instance_id": ids,
+            "score": [self.teacher.scores.get(i, -np.inf) for i in ids],
+            "chosen": ids.index(action.instance.instance_id),
+            "reward": (reward.d_compactness, reward.d_pyramidality, reward.stability, reward.d_objective),
+        })
+
+
+def teacher_role(teacher: str) -> str:
+    """WORKER for a physics placement teacher, MANAGER for a sequence teacher; ValueError for anything else."""
+    sequence, placement = method_parts(teacher)
+    if SEQUENCES[sequence].teacher:
+        return MANAGER
+    if PLACEMENTS[placement].needs_simulator:
+        return WORKER
+    placements = ", ".join(name for name, kind in PLACEMENTS.items() if kind.needs_simulator)
+    sequences = ", ".join(name for name, kind in SEQUENCES.items() if kind.teacher)
+    raise ValueError(f"teacher {teacher!r} is no teacher: use SEQUENCE+PLACEMENT with PLACEMENT in {placements} "
+                     f"(worker labels) or SEQUENCE in {sequences} (manager labels)")
+
+
 def check_teacher(teacher: str) -> None:
-    """Fail before any work when `teacher` is not a method whose placement keeps candidates it tried in physics."""
-    _, placement = method_parts(teacher)
-    if not PLACEMENTS[placement].needs_simulator:
-        teachers = ", ".join(name for name, kind in PLACEMENTS.items() if kind.needs_simulator)
-        raise ValueError(f"teacher {teacher!r} is no physics teacher; use SEQUENCE+PLACEMENT with PLACEMENT in {teachers}")
+    """Fail before any work when `teacher` keeps no scores a student can learn from."""
+    teacher_role(teacher)
 
 
 def label_inputs(config: PackingConfig, models: Sequence[ObjectModel], set_name: str, items: int, seed: int,
                  teacher: str) -> dict[str, Any]:
     """What decides a shard's contents (hashed into the shard key)."""
-    return {**shard_inputs(config, models, set_name, items, seed), "teacher": teacher, "labels": LABEL_FORMAT}
+    inputs = {**shard_inputs(config, models, set_name, items, seed), "teacher": teacher, "labels": LABEL_FORMAT}
+    if teacher_role(teacher) == MANAGER:  # worker keys stay as they were
+        inputs["role"] = MANAGER
+    return inputs
 
 
 def shard_folder(out: str | Path, inputs: dict[str, Any]) -> Path:
@@ -91,7 +135,7 @@ def write_shard(path: Path, rows: Sequence[dict[str, Any]], case_seed: int) -> N
     """The case's labelled states as one npz, written atomically; candidate arrays padded with -1 / -inf."""
     width = max((len(r["score"]) for r in rows), default=0)
 
-    def padded(key: str, fill: float, dtype: Any) -> np.ndarray:
+    def padded(key: str, fill: Any, dtype: Any) -> np.ndarray:
         out = np.full((len(rows), width), fill, dtype=dtype)
         for i, r in enumerate(rows):
             out[i, : len(r[key])] = r[key]
@@ -99,16 +143,26 @@ def write_shard(path: Path, rows: Sequence[dict[str, Any]], case_seed: int) -> N
 
     arrays = {
         "box_heightmap": np.stack([r["box_heightmap"] for r in rows]) if rows else np.zeros((0, 0, 0), np.float16),
-        "object_name": np.array([r["object_name"] for r in rows], dtype=str),
-        "scale": np.array([r["scale"] for r in rows], dtype=np.float64),
-        "instance_id": np.array([r["instance_id"] for r in rows], dtype=np.int64),
-        "orientation_index": padded("orientation_index", -1, np.int16),
-        "row": padded("row", -1, np.int16),
-        "col": padded("col", -1, np.int16),
         "score": padded("score", -np.inf, np.float32),
         "reward": np.array([r["reward"] for r in rows], dtype=np.float32).reshape(len(rows), 4),
         "case_seed": np.array(case_seed),
     }
+    if rows and "chosen" in rows[0]:  # manager labels: per slot
+        arrays |= {
+            "object_name": padded("object_name", "", object).astype(str),
+            "scale": padded("scale", 0.0, np.float64),
+            "instance_id": padded("instance_id", -1, np.int64),
+            "chosen": np.array([r["chosen"] for r in rows], dtype=np.int64),
+        }
+    else:
+        arrays |= {
+            "object_name": np.array([r["object_name"] for r in rows], dtype=str),
+            "scale": np.array([r["scale"] for r in rows], dtype=np.float64),
+            "instance_id": np.array([r["instance_id"] for r in rows], dtype=np.int64),
+            "orientation_index": padded("orientation_index", -1, np.int16),
+            "row": padded("row", -1, np.int16),
+            "col": padded("col", -1, np.int16),
+        }
     path.parent.mkdir(parents=True, exist_ok=True)
     handle, temporary = tempfile.mkstemp(dir=path.parent, suffix=".npz.tmp")
     os.close(handle)
@@ -132,7 +186,7 @@ def _label_case(case: list[ObjectInstance], case_seed: int, teacher: str, set_na
     simulator: PackingSimulator = _worker["simulator"]
     heightmaps, _ = case_heightmaps(case, config)
     sequence, policy = make_method(teacher, config, seed=case_seed)
-    recorder = _Recorder()
+    recorder = _SequenceRecorder(sequence) if teacher_role(teacher) == MANAGER else _Recorder()
     simulator.reset()
     placer = PolicyPlacer(policy, heightmaps, config.box.pixel_size, trials=simulator)
     plan = PackingPlan(method=teacher, set_name=set_name, seed=case_seed, items=len(case))
@@ -171,5 +225,5 @@ def run_labelling(
                 for future in as_completed(futures):
                     future.result()
                     bar.update()
-    states = sum(int(np.load(path)["scale"].size) for path in paths.values())
+    states = sum(int(np.load(path)["reward"].shape[0]) for path in paths.values())
     return {"folder": str(folder), "cases": cases, "states": states, "teacher": teacher}

@@ -27,6 +27,7 @@ from packing_planner.policies.placement import (
 )
 from packing_planner.policies.physics_teachers import CheckedHM, SettledHM
 from packing_planner.policies.sequence import BoundingBoxSequence, RandomSequence, VolumeSequence
+from packing_planner.policies.sequence_teachers import BestFitSequence
 
 P = TypeVar("P")  # a SequencePolicy or a PlacementPolicy
 
@@ -46,17 +47,18 @@ class PolicyKind(Generic[P]):
     build: Callable[[PackingConfig, int, Any], P]  # model: what load returned, None for a heuristic
     load: Callable[[Path], Any] | None = None  # reads a checkpoint file; None: a heuristic (takes none)
     needs_simulator: bool = False  # checks candidates in physics: in-process only (benchmark, plan)
+    teacher: bool = False  # a sequence teacher: keeps per-object scores a manager is distilled from
 
 
-def _learned(function: str) -> Callable[..., Any]:
-    """A function of packing_planner.learning.learned_placement, imported (with torch) only when called.
+def _learned(module: str, function: str) -> Callable[..., Any]:
+    """A function of packing_planner.learning.MODULE, imported (with torch) only when called.
 
     The registry names learned policies by module path, like a plugin entry
     point, so that importing the engine or running a heuristic never imports torch.
     """
 
     def call(*args: Any) -> Any:
-        return getattr(importlib.import_module("packing_planner.learning.learned_placement"), function)(*args)
+        return getattr(importlib.import_module(f"packing_planner.learning.{module}"), function)(*args)
 
     return call
 
@@ -65,6 +67,9 @@ SEQUENCES: dict[str, PolicyKind[SequencePolicy]] = {
     "random": PolicyKind(lambda config, seed, model: RandomSequence(seed)),
     "bbox": PolicyKind(lambda config, seed, model: BoundingBoxSequence()),
     "volume": PolicyKind(lambda config, seed, model: VolumeSequence()),
+    "bestfit": PolicyKind(lambda config, seed, model: BestFitSequence(config), teacher=True),
+    "sp": PolicyKind(_learned("learned_sequence", "build_sequence"),
+                     load=_learned("learned_sequence", "load_manager")),
 }
 
 PLACEMENTS: dict[str, PolicyKind[PlacementPolicy]] = {
@@ -77,7 +82,8 @@ PLACEMENTS: dict[str, PolicyKind[PlacementPolicy]] = {
     "hm-settled": PolicyKind(
         lambda config, seed, model: SettledHM(config.box, config.heuristics), needs_simulator=True
     ),
-    "pp": PolicyKind(_learned("build_placement"), load=_learned("load_worker")),
+    "pp": PolicyKind(_learned("learned_placement", "build_placement"),
+                     load=_learned("learned_placement", "load_worker")),
 }
 
 def node_placements() -> dict[str, PolicyKind[PlacementPolicy]]:
@@ -92,6 +98,8 @@ METHODS: dict[str, tuple[str, str]] = {
     "packit": ("volume", "packit"),
     "stable-hm": ("bbox", "stable-hm"),
     "bbox-pp": ("bbox", "pp"),
+    "sp-hm": ("sp", "hm"),
+    "sp-pp": ("sp", "pp"),
 }
 
 

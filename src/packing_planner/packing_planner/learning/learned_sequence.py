@@ -1,0 +1,107 @@
+"""The learned manager (`sp`): the network scores the top-K candidates; the best is packed next.
+
+The top-K remaining objects by bounding-box volume (config.top_k) are scored
+from their planes (manager_inputs: the box, their six views, their fit maps);
+they are ranked by score, the other remaining objects follow in bounding-box
+order (the episode packs the first ranked object that has a legal placement).
+Inference as for the worker: torch.inference_mode, bf16 autocast with
+channels_last where the CPU has bf16, fp32 otherwise or with PACKING_FP32=1.
+"""
+from __future__ import annotations
+
+from dataclasses import dataclass
+from pathlib import Path
+from typing import Any
+
+import numpy as np
+import torch
+
+from packing_sim.object_model import ObjectInstance
+
+from packing_planner.learning.manager_data import slot_ranks
+from packing_planner.learning.manager_inputs import CHANNELS, assemble, state_planes, view_planes
+from packing_planner.learning.manager_net import ManagerNet
+from packing_planner.learning.placement_net import bf16_supported
+from packing_planner.policies.methods import CheckpointError
+from packing_planner.policies.state import PackingState, top_k_by_bbox
+from packing_planner.settings import PackingConfig
+
+
+@dataclass(frozen=True)
+class LoadedManager:
+    """A trained manager network and its working resolution."""
+
+    net: ManagerNet
+    factor: int
+    bf16: bool
+    path: Path
+
+
+def manager_from_state(saved: Any, path: Path) -> LoadedManager:
+    """A LoadedManager from a checkpoint's contents; CheckpointError naming `path` when they do not fit."""
+    if not isinstance(saved, dict) or not {"model", "train_config", "channels"} <= set(saved) \
+            or saved.get("role") != "manager":
+        raise CheckpointError(f"manager checkpoint {path} is not a sequence-manager checkpoint "
+                              "(needs role 'manager', model, train_config, channels; write it with "
+                              "`packing train manager`)")
+    if tuple(saved["channels"]) != CHANNELS:
+        raise CheckpointError(f"manager checkpoint {path} was trained on input planes {tuple(saved['channels'])}, "
+                              f"this code builds {CHANNELS}: retrain it")
+    train = saved["train_config"]
+    net = ManagerNet(len(CHANNELS), int(train["width"]))
+    try:
+        net.load_state_dict({name: tensor.float() if tensor.is_floating_point() else tensor
+                             for name, tensor in saved["model"].items()})
+    except RuntimeError as err:
+        raise CheckpointError(f"manager checkpoint {path} does not fit a manager network of width "
+                              f"{train['width']}: {str(err).splitlines()[0]}") from err
+    bf16 = bf16_supported()
+    net = net.eval().to(memory_format=torch.channels_last) if bf16 else net.eval()
+    return LoadedManager(net, int(train["factor"]), bf16, Path(path))
+
+
+def load_manager(path: Path) -> LoadedManager:
+    """Read a manager checkpoint (training checkpoint or the committed fp16 one); CheckpointError naming the file."""
+    try:
+        saved: Any = torch.load(path, map_location="cpu", weights_only=False)
+    except Exception as err:  # noqa: BLE001 - torch raises many kinds for a corrupt file
+        raise CheckpointError(f"manager checkpoint {path} cannot be read: {err}") from err
+    return manager_from_state(saved, Path(path))
+
+
+class LearnedSequence:
+    """The paper's sequence planning module over the top-K candidates (methods `sp-hm`, `sp-pp`)."""
+
+    name = "sp"
+
+    def __init__(self, config: PackingConfig, manager: LoadedManager) -> None:
+        self._config = config
+        self.manager = manager
+        self._objects: dict[int, np.ndarray] = {}  # instance id -> view planes (fixed for the episode)
+
+    def rank(self, state: PackingState) -> list[ObjectInstance]:
+        slots = list(state.candidates)
+        scores = self.score(state.box_heightmap, [(c.instance, c.views) for c in slots])
+        best = [slots[k].instance for k in np.argsort(-scores, kind="stable")]
+        chosen = {obj.instance_id for obj in best}
+        return best + [obj for obj in top_k_by_bbox(state.remaining, None) if obj.instance_id not in chosen]
+
+    def score(self, box_heightmap: np.ndarray, slots: list[tuple[ObjectInstance, np.ndarray]]) -> np.ndarray:
+        """The network's score of each (instance, views) slot, in slot order."""
+        box, factor = self._config.box, self.manager.factor
+        planes = []
+        for instance, views in slots:
+            if instance.instance_id not in self._objects:
+                self._objects[instance.instance_id] = view_planes(views, box, factor)
+            planes.append(assemble(state_planes(box_heightmap, views, box, factor), self._objects[instance.instance_id]))
+        tensor = torch.from_numpy(np.stack(planes)[None])
+        rank = torch.from_numpy(slot_ranks(len(slots), self._config.top_k)[None])
+        valid = torch.ones((1, len(slots)), dtype=torch.bool)
+        with torch.inference_mode(), torch.autocast("cpu", dtype=torch.bfloat16, enabled=self.manager.bf16):
+            scores = self.manager.net(tensor, rank, valid)
+        return scores.float().numpy()[0]
+
+
+def build_sequence(config: Any, seed: int, manager: LoadedManager) -> LearnedSequence:
+    """PolicyKind.build of `sp`."""
+    return LearnedSequence(config, manager)

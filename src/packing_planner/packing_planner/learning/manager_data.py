@@ -1,0 +1,119 @@
+"""Training samples for the learned manager from sequence-teacher shards (see labelling.py).
+
+A sample is one labelled state: the planes of each of its top-K candidate
+objects (manager_inputs), their slot ranks, which slots hold an object, and
+the target distribution softmax(teacher score / temperature) over the slots
+the teacher scored (0 elsewhere). The box and fit planes are built once per
+state and kept as float16; the view planes once per (object, scale). No
+symmetry augmentation: turning the box would also permute and flip the side
+views, and the fit maps already cover a quarter turn.
+"""
+from __future__ import annotations
+
+from dataclasses import dataclass
+from pathlib import Path
+from typing import Sequence
+
+import numpy as np
+
+from packing_sim.object_model import ObjectInstance, ObjectModel
+from packing_sim.object_views import square_principal_views
+
+from packing_planner.learning.manager_inputs import CHANNELS, assemble, state_planes, view_planes
+from packing_planner.learning.worker_data import LabelDataError
+from packing_planner.settings import PackingConfig
+
+
+@dataclass(frozen=True)
+class ManagerSample:
+    """One state: planes (K, C, h, w), slot ranks (K,), valid slots (K,), target (K,) summing to 1."""
+
+    planes: np.ndarray
+    rank: np.ndarray
+    valid: np.ndarray
+    target: np.ndarray
+    case_seed: int
+
+
+def slot_ranks(slots: int, top_k: int) -> np.ndarray:
+    """float32 (slots,): slot k's rank by bounding-box volume among top_k candidates, k / (top_k - 1)."""
+    return (np.arange(slots) / max(max(top_k, slots) - 1, 1)).astype(np.float32)
+
+
+def teacher_target(scores: np.ndarray, temperature: float) -> np.ndarray:
+    """softmax(score / temperature) over the finite scores, 0 elsewhere (uniform when none is finite)."""
+    finite = np.isfinite(scores)
+    target = np.zeros(scores.shape, np.float32)
+    if not finite.any():
+        return target
+    weights = np.exp((scores[finite] - scores[finite].max()) / temperature)
+    target[finite] = weights / weights.sum()
+    return target
+
+
+class LabelledSequenceStates:
+    """Every labelled manager state of some shards, as ManagerSamples built on first use."""
+
+    def __init__(self, paths: Sequence[Path], config: PackingConfig, models: Sequence[ObjectModel], factor: int,
+                 temperature: float) -> None:
+        self.config, self.factor, self.temperature = config, factor, temperature
+        self._models = {model.name: model for model in models}
+        self._states: list[tuple[int, int]] = []
+        self._arrays: list[dict[str, np.ndarray]] = []
+        for path in paths:
+            with np.load(path) as data:
+                arrays = {key: data[key] for key in data.files}
+            if "chosen" not in arrays:
+                if arrays["reward"].shape[0] == 0:
+                    continue
+                raise LabelDataError(f"{path} holds worker labels, not manager labels (label with a sequence teacher)")
+            unknown = sorted(set(arrays["object_name"][arrays["object_name"] != ""]) - set(self._models))
+            if unknown:
+                raise LabelDataError(f"{path} names objects the pool does not have: {', '.join(unknown[:5])}")
+            self._arrays.append(arrays)
+            self._states += [(len(self._arrays) - 1, i) for i in range(arrays["chosen"].size)]
+        if not self._states:
+            raise LabelDataError(f"the label shards ({len(paths)}) hold no manager states")
+        self._built: dict[int, ManagerSample] = {}
+        self._views: dict[tuple[str, float], tuple[np.ndarray, np.ndarray]] = {}
+
+    def __len__(self) -> int:
+        return len(self._states)
+
+    def case_seed(self, index: int) -> int:
+        shard, _ = self._states[index]
+        return int(self._arrays[shard]["case_seed"])
+
+    def sample(self, index: int) -> ManagerSample:
+        """State `index` (planes as float32)."""
+        if index not in self._built:
+            self._built[index] = self._build(index)
+        built = self._built[index]
+        return ManagerSample(built.planes.astype(np.float32), built.rank, built.valid, built.target, built.case_seed)
+
+    def _object(self, name: str, scale: float) -> tuple[np.ndarray, np.ndarray]:
+        """(views, view planes) of one scaled object, computed once."""
+        key = (name, scale)
+        if key not in self._views:
+            mesh = ObjectInstance(0, self._models[name], scale).scaled_mesh()
+            views = square_principal_views(mesh, self.config.box.pixel_size)
+            self._views[key] = views, view_planes(views, self.config.box, self.factor).astype(np.float16)
+        return self._views[key]
+
+    def _build(self, index: int) -> ManagerSample:
+        shard, i = self._states[index]
+        a = self._arrays[shard]
+        box = self.config.box
+        box_heightmap = a["box_heightmap"][i].astype(np.float32)
+        names, scales = a["object_name"][i], a["scale"][i]
+        slots = names.size
+        valid = names != ""
+        planes = None
+        for k in np.flatnonzero(valid):
+            views, objects = self._object(str(names[k]), float(scales[k]))
+            state = state_planes(box_heightmap, views, box, self.factor).astype(np.float16)
+            if planes is None:
+                planes = np.zeros((slots, len(CHANNELS), *state.shape[1:]), np.float16)
+            planes[k] = assemble(state, objects)
+        return ManagerSample(planes, slot_ranks(slots, self.config.top_k), valid, teacher_target(a["score"][i], self.temperature),
+                             int(a["case_seed"]))

@@ -1,0 +1,132 @@
+"""The learned manager's input planes for one candidate object (numpy only; no torch here).
+
+Per candidate, at the manager's working resolution (the box heightmap's pixels
+grouped factor x factor): the box heightmap (block maximum), the object's six
+principal views (packing_sim.object_views, stable pose) centred on a canvas of
+the box's size at the box's pixel size, so sizes compare, and two "fit" maps:
+for the stable pose as it is and turned a quarter about z, the volume a
+placement with its footprint centre at each cell would add under the box
+heightmap (Eq. 1's landing height, then the object's top surface) per unit of
+the object's own volume, clipped to [0, FIT_CLIP] and divided by it, 1 where
+the placement is illegal. That is the bestfit teacher's quantity for two of the
+orientations, cheaply at coarse resolution (the worker's landing-height channel
+plays the same part). Heights are divided by the box height: every plane lies
+in [0, 1].
+"""
+from __future__ import annotations
+
+import cv2
+import numpy as np
+
+from packing_sim.config import BoxSpec
+
+from packing_planner.geometry.box_heightmap import downsample_max
+from packing_planner.geometry.landing import landing_height_map, legal_mask
+
+CHANNELS = ("box", "front", "rear", "left", "right", "top", "bottom", "fit", "fit_turned")
+FIT_CLIP = 4.0  # added volume / object volume above this reads as "no fit"
+BOTTOM_QUANTUM = 0.002  # m: bottoms floored to this step (few levels keep Eq. 1 fast; lower is conservative)
+_TOP, _BOTTOM = 4, 5  # PRINCIPAL_VIEW_NAMES slots
+
+
+def working_shape(box: BoxSpec, factor: int) -> tuple[int, int]:
+    """Shape of the planes: the box heightmap's, divided by factor (rounded up)."""
+    return -(-box.shape[0] // factor), -(-box.shape[1] // factor)
+
+
+def _canvas(image: np.ndarray, shape: tuple[int, int]) -> np.ndarray:
+    """`image` centred on a zero canvas of `shape` (cropped symmetrically when larger)."""
+    canvas = np.zeros(shape, np.float32)
+    rows, cols = min(image.shape[0], shape[0]), min(image.shape[1], shape[1])
+    top, left = (image.shape[0] - rows) // 2, (image.shape[1] - cols) // 2
+    r0, c0 = (shape[0] - rows) // 2, (shape[1] - cols) // 2
+    canvas[r0 : r0 + rows, c0 : c0 + cols] = image[top : top + rows, left : left + cols]
+    return canvas
+
+
+def _stable_pose_surfaces(views: np.ndarray) -> tuple[np.ndarray, np.ndarray, float]:
+    """(top, bottom) heightmaps of the stable pose from the top and bottom views, cropped to the footprint,
+    heights above the lowest point (bottom +inf off the footprint), and the object's height."""
+    top_view, bottom_view = views[_TOP], views[_BOTTOM]
+    covered = (top_view > 0) | (bottom_view > 0)
+    if not covered.any():
+        raise ValueError("the object's top and bottom views are empty: no footprint")
+    rows, cols = np.flatnonzero(covered.any(axis=1)), np.flatnonzero(covered.any(axis=0))
+    window = (slice(rows[0], rows[-1] + 1), slice(cols[0], cols[-1] + 1))
+    height = float(top_view.max())
+    footprint = covered[window]
+    top = np.where(footprint, top_view[window], 0.0).astype(np.float32)
+    lifted = np.floor(np.maximum(height - bottom_view[window], 0.0) / BOTTOM_QUANTUM) * BOTTOM_QUANTUM
+    bottom = np.where(footprint, lifted, np.inf).astype(np.float32)
+    return top, bottom, height
+
+
+def _block_min(image: np.ndarray, factor: int) -> np.ndarray:
+    return -downsample_max(-image, factor)
+
+
+def fit_map(box_heightmap: np.ndarray, top: np.ndarray, bottom: np.ndarray, height: float, box: BoxSpec,
+            factor: int) -> np.ndarray:
+    """float32 working_shape: added volume / object volume per footprint-centre cell, /FIT_CLIP; 1 if illegal."""
+    coarse_box = _pooled(box_heightmap[None], factor)[0]
+    coarse_top, coarse_bottom = downsample_max(top, factor), _block_min(bottom, factor)
+    footprint = np.isfinite(coarse_bottom)
+    fit = np.ones(coarse_box.shape, np.float32)
+    landing = landing_height_map(coarse_box, np.where(footprint, coarse_bottom, np.inf))
+    legal = legal_mask(landing, height, box.height)
+    if not legal.any():
+        return fit
+    foot_rows, foot_cols = footprint.shape
+    valid_rows, valid_cols = coarse_box.shape[0] - foot_rows + 1, coarse_box.shape[1] - foot_cols + 1
+    under = cv2.filter2D(coarse_box, -1, footprint.astype(np.float32), anchor=(0, 0),
+                         borderType=cv2.BORDER_CONSTANT)[:valid_rows, :valid_cols]
+    window = (slice(foot_rows // 2, foot_rows // 2 + valid_rows), slice(foot_cols // 2, foot_cols // 2 + valid_cols))
+    area = float(footprint.sum())
+    added = area * landing[window] + float(coarse_top[footprint].sum()) - under
+    volume = max(float(np.sum(top - np.where(np.isfinite(bottom), bottom, top))), 1e-9)  # in box pixels
+    ratio = added * factor**2 / volume
+    fit[window] = np.where(legal[window], np.clip(ratio, 0.0, FIT_CLIP) / FIT_CLIP, 1.0)
+    return fit
+
+
+def _pooled(stack: np.ndarray, factor: int) -> np.ndarray:
+    """Block maximum of each (h, w) plane of a stack (a grey dilation sampled every factor pixels when factor
+    divides the shape: 10 x faster than downsample_max here)."""
+    rows, cols = stack.shape[-2:]
+    if rows % factor or cols % factor:
+        return np.stack([downsample_max(plane, factor) for plane in stack])
+    kernel = np.ones((factor, factor), np.uint8)
+    return np.stack([cv2.dilate(np.ascontiguousarray(plane, np.float32), kernel, anchor=(0, 0))[::factor, ::factor]
+                     for plane in stack])
+
+
+def view_planes(views: np.ndarray, box: BoxSpec, factor: int) -> np.ndarray:
+    """float32 (6, *working_shape): the views centred on a box-sized canvas, pooled, / box height (per object)."""
+    canvas = np.stack([_canvas(view, box.shape) for view in views])
+    return np.clip(_pooled(canvas, factor) / np.float32(box.height), 0.0, 1.0)
+
+
+def state_planes(box_heightmap: np.ndarray, views: np.ndarray, box: BoxSpec, factor: int) -> np.ndarray:
+    """float32 (3, *working_shape): the box plane and the two fit maps, which change with the box."""
+    top, bottom, height = _stable_pose_surfaces(views)
+    fits = [fit_map(box_heightmap, t, b, height, box, factor) for t, b in ((top, bottom), (top.T, bottom.T))]
+    box_plane = np.clip(_pooled(box_heightmap[None], factor)[0] / np.float32(box.height), 0.0, 1.0)
+    return np.stack([box_plane, *fits]).astype(np.float32)
+
+
+def assemble(state: np.ndarray, objects: np.ndarray) -> np.ndarray:
+    """One candidate's planes in CHANNELS order from its state_planes and view_planes."""
+    return np.concatenate([state[:1], objects, state[1:]])
+
+
+def candidate_planes(box_heightmap: np.ndarray, views: np.ndarray, box: BoxSpec, factor: int,
+                     object_planes: np.ndarray | None = None) -> np.ndarray:
+    """float32 (len(CHANNELS), *working_shape) planes of one candidate; views: (6, n, n) metres.
+
+    object_planes: view_planes(views, ...) when already computed (they do not change during an episode).
+    """
+    state = state_planes(box_heightmap, views, box, factor)
+    planes = assemble(state, view_planes(views, box, factor) if object_planes is None else object_planes)
+    if planes.shape[1:] != working_shape(box, factor):
+        raise ValueError(f"planes of shape {planes.shape[1:]} for a working shape {working_shape(box, factor)}")
+    return planes.astype(np.float32)

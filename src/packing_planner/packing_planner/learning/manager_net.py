@@ -1,0 +1,60 @@
+"""The learned manager's network: a narrow ResNet-18 encoder per candidate and three FC layers.
+
+Each of the top-K candidate objects is one image (manager_inputs.CHANNELS at
+the working resolution); the encoder (ResNet-18's 2-2-2-2 basic blocks at
+widths w, 2w, 4w, 8w, a 3x3 stride-1 stem since the images are small, global
+average pooling) and the head (three fully connected layers) are shared by the
+slots, so every slot is scored alike. The head also sees the slot's rank by
+bounding-box volume (0 the largest, 1 the K-th): a teacher that scores only
+the largest objects is learnable. Empty slots score -inf.
+"""
+from __future__ import annotations
+
+import torch
+from torch import nn
+from torch.nn import functional as F
+
+
+class _BasicBlock(nn.Module):
+    def __init__(self, in_channels: int, out_channels: int, stride: int) -> None:
+        super().__init__()
+        self.conv1 = nn.Conv2d(in_channels, out_channels, 3, stride, 1, bias=False)
+        self.bn1 = nn.BatchNorm2d(out_channels)
+        self.conv2 = nn.Conv2d(out_channels, out_channels, 3, 1, 1, bias=False)
+        self.bn2 = nn.BatchNorm2d(out_channels)
+        self.shortcut = (
+            nn.Sequential(nn.Conv2d(in_channels, out_channels, 1, stride, bias=False), nn.BatchNorm2d(out_channels))
+            if stride != 1 or in_channels != out_channels
+            else nn.Identity()
+        )
+
+    def forward(self, x: torch.Tensor) -> torch.Tensor:
+        out = F.relu(self.bn1(self.conv1(x)))
+        return F.relu(self.bn2(self.conv2(out)) + self.shortcut(x))
+
+
+class ManagerNet(nn.Module):
+    """(N, K, C, H, W) candidate planes, (N, K) slot ranks in [0, 1], (N, K) bool valid -> (N, K) scores."""
+
+    def __init__(self, in_channels: int, width: int = 16) -> None:
+        super().__init__()
+        widths = [width, 2 * width, 4 * width, 8 * width]
+        self.stem = nn.Sequential(nn.Conv2d(in_channels, width, 3, 1, 1, bias=False), nn.BatchNorm2d(width),
+                                  nn.ReLU(inplace=True))
+        layers, previous = [], width
+        for level, channels in enumerate(widths):
+            stride = 1 if level == 0 else 2
+            layers += [_BasicBlock(previous, channels, stride), _BasicBlock(channels, channels, 1)]
+            previous = channels
+        self.encoder = nn.Sequential(*layers)
+        self.head = nn.Sequential(nn.Linear(widths[-1] + 1, 64), nn.ReLU(inplace=True), nn.Linear(64, 32),
+                                  nn.ReLU(inplace=True), nn.Linear(32, 1))
+
+    def forward(self, planes: torch.Tensor, rank: torch.Tensor, valid: torch.Tensor) -> torch.Tensor:
+        batch, slots = planes.shape[:2]
+        flat = planes[valid]  # only real candidates go through the encoder
+        features = self.encoder(self.stem(flat)).mean(dim=(-2, -1))
+        scores = self.head(torch.cat([features.float(), rank[valid].unsqueeze(1).float()], dim=1))[:, 0]
+        out = torch.full((batch, slots), -torch.inf, dtype=scores.dtype, device=scores.device)
+        out[valid] = scores
+        return out

@@ -1,0 +1,64 @@
+"""Sequence teachers for the learned manager: objects ranked by how well HM can fit them now.
+
+`bestfit`: among the `heuristics.bestfit_candidates` remaining objects with the
+largest bounding-box volume, pack first the one whose best HM placement adds
+the least volume under the box heightmap per unit of its own (mesh) volume:
+an object that fills a hole scores near 1, one that leaves voids under or
+beside it more. The others follow in bounding-box order. It costs one HM
+search per scored object, and needs nothing but the heightmaps (no physics),
+so a network can learn it from cheap labels. `scores` keeps the last ranking's
+teacher scores (minus the ratio, higher is better) for the labeller.
+"""
+from __future__ import annotations
+
+import math
+
+import numpy as np
+
+from packing_sim.object_model import ObjectInstance
+
+from packing_planner.geometry.box_heightmap import place_on_heightmap
+from packing_planner.geometry.object_heightmaps import OrientedHeightmaps, instance_heightmaps
+from packing_planner.policies.base import PlacementChoice
+from packing_planner.policies.placement import HeightmapMinimization
+from packing_planner.policies.state import PackingState, top_k_by_bbox
+from packing_planner.settings import PackingConfig
+
+
+def added_volume(box_heightmap: np.ndarray, choice: PlacementChoice, pixel_size: float) -> float:
+    """m^3 the placement adds under the box heightmap (the object's volume plus the voids it closes off)."""
+    after = place_on_heightmap(box_heightmap, choice.heightmaps, choice.row, choice.col, choice.z)
+    return float(np.sum(after, dtype=np.float64) - np.sum(box_heightmap, dtype=np.float64)) * pixel_size**2
+
+
+class BestFitSequence:
+    """Best fit by volume ratio over the top candidates by bounding-box volume (teacher `bestfit`)."""
+
+    name = "bestfit"
+
+    def __init__(self, config: PackingConfig) -> None:
+        if config.heuristics.bestfit_candidates < 1:
+            raise ValueError(
+                f"heuristics.bestfit_candidates must be at least 1, got {config.heuristics.bestfit_candidates}"
+            )
+        self._config = config
+        self._placement = HeightmapMinimization(config.box, config.heuristics)
+        self._heightmaps: dict[int, list[OrientedHeightmaps]] = {}
+        self.scores: dict[int, float] = {}  # instance id -> teacher score of the last ranking (-inf: no room)
+
+    def rank(self, state: PackingState) -> list[ObjectInstance]:
+        ordered = top_k_by_bbox(state.remaining, None)
+        scored = ordered[: self._config.heuristics.bestfit_candidates]
+        self.scores = {obj.instance_id: -self.fit_ratio(state.box_heightmap, obj) for obj in scored}
+        best = sorted(scored, key=lambda obj: -self.scores[obj.instance_id])  # stable: ties keep bbox order
+        return best + ordered[len(scored):]
+
+    def fit_ratio(self, box_heightmap: np.ndarray, instance: ObjectInstance) -> float:
+        """Added volume of HM's placement over the object's volume; inf where it has no legal placement."""
+        if instance.instance_id not in self._heightmaps:
+            self._heightmaps[instance.instance_id] = instance_heightmaps(instance, self._config)
+        choice = self._placement.choose(box_heightmap, self._heightmaps[instance.instance_id])
+        if choice is None:
+            return math.inf
+        added = added_volume(box_heightmap, choice, self._config.box.pixel_size)
+        return added / max(instance.volume, 1e-9)

@@ -1,0 +1,132 @@
+"""The learned manager: sequence-teacher labels, a tiny distillation that learns and resumes, `sp-hm`."""
+import numpy as np
+import pytest
+from conftest import box_models
+
+torch = pytest.importorskip("torch")
+
+from packing_planner.learning.labelling import run_labelling  # noqa: E402
+from packing_planner.learning.manager_data import LabelledSequenceStates, teacher_target  # noqa: E402
+from packing_planner.learning.manager_net import ManagerNet  # noqa: E402
+from packing_planner.learning.manager_training import CHECKPOINT_NAME, TrainManagerConfig, train_manager  # noqa: E402
+from packing_planner.learning.worker_data import shard_paths  # noqa: E402
+from packing_planner.settings import HeuristicConfig, PackingConfig  # noqa: E402
+
+CONFIG = PackingConfig(heuristics=HeuristicConfig(bestfit_candidates=3), top_k=4)
+EXTENTS = ((0.12, 0.08, 0.05), (0.08, 0.08, 0.09), (0.16, 0.07, 0.04), (0.10, 0.10, 0.10), (0.20, 0.09, 0.03))
+
+
+@pytest.fixture(scope="module")
+def labelled(tmp_path_factory):
+    models = box_models(tmp_path_factory.mktemp("objects"), CONFIG, EXTENTS)
+    labels = tmp_path_factory.mktemp("labels")
+    summary = run_labelling(CONFIG, models, "all", cases=3, items=6, seed=0, teacher="bestfit+hm", out=labels,
+                            workers=1, progress=False)
+    return models, labels, summary
+
+
+def test_manager_labels_hold_the_top_k_slots_and_the_teachers_scores(labelled):
+    _models, labels, summary = labelled
+    assert summary["states"] == 18  # six boxes always fit, three cases
+    data = np.load(shard_paths(labels)[0])
+    assert data["object_name"].shape == (6, 4) and data["score"].shape == (6, 4)
+    filled = data["object_name"] != ""
+    scored = np.isfinite(data["score"])
+    assert np.all(scored.sum(axis=1) == np.minimum(filled.sum(axis=1), 3))  # bestfit_candidates = 3
+    assert not np.any(scored[:, 3])  # the 4th slot (by bbox volume) is never scored
+    best = np.argmax(np.where(scored, data["score"], -np.inf), axis=1)
+    assert np.array_equal(data["chosen"], best)  # boxes always fit: the teacher's best is packed
+    assert filled.sum(axis=1).tolist() == [4, 4, 4, 3, 2, 1]
+
+
+def test_the_target_spreads_over_the_scored_slots_only():
+    target = teacher_target(np.array([-1.0, -1.2, -np.inf, -1.0]), 0.1)
+    assert target[2] == 0 and target.sum() == pytest.approx(1.0) and target[0] == target[3] > target[1]
+
+
+def test_states_build_planes_per_filled_slot(labelled):
+    models, labels, _ = labelled
+    states = LabelledSequenceStates(shard_paths(labels), CONFIG, models, factor=4, temperature=0.05)
+    last = states.sample(5)
+    assert last.planes.shape == (4, 9, 50, 50) and last.valid.tolist() == [True, False, False, False]
+    assert np.all(last.planes[1:] == 0) and last.planes[0].max() > 0
+    assert np.all(states.sample(0).planes[:, 0] == 0)  # the first decision sees the empty box
+
+
+def test_empty_slots_score_minus_infinity():
+    net = ManagerNet(9, width=4).eval()
+    valid = torch.tensor([[True, False, True]])
+    scores = net(torch.rand(1, 3, 9, 20, 20), torch.tensor([[0.0, 0.5, 1.0]]), valid)
+    assert torch.isinf(scores[0, 1]) and torch.isfinite(scores[0, [0, 2]]).all()
+
+
+def test_tiny_manager_training_lowers_the_loss_and_resumes_bit_for_bit(labelled, tmp_path):
+    models, labels, _ = labelled
+    settings = dict(labels=str(labels), width=4, steps=30, batch_states=4, log_every=10, validation_cases=1,
+                    learning_rate=3e-3, validation_episodes=0)
+    train_manager(TrainManagerConfig(out=str(tmp_path / "straight"), **settings), CONFIG, models, progress=False)
+    log = torch.load(tmp_path / "straight" / CHECKPOINT_NAME, weights_only=False)["log"]
+    assert log[-1]["train_loss"] < log[0]["train_loss"]
+    assert (tmp_path / "straight" / "log.csv").exists() and (tmp_path / "straight" / "curve.png").exists()
+
+    train_manager(TrainManagerConfig(out=str(tmp_path / "resumed"), **dict(settings, steps=20)), CONFIG, models,
+                  progress=False)
+    train_manager(TrainManagerConfig(out=str(tmp_path / "resumed"), **settings), CONFIG, models, resume=True,
+                  progress=False)
+    first = torch.load(tmp_path / "straight" / CHECKPOINT_NAME, weights_only=False)["model"]
+    second = torch.load(tmp_path / "resumed" / CHECKPOINT_NAME, weights_only=False)["model"]
+    assert all(torch.equal(first[name], second[name]) for name in first)
+
+
+@pytest.fixture(scope="module")
+def tiny_checkpoint(labelled, tmp_path_factory):
+    models, labels, _ = labelled
+    out = tmp_path_factory.mktemp("tiny-manager")
+    row = train_manager(TrainManagerConfig(labels=str(labels), out=str(out), width=4, steps=4, batch_states=4,
+                                           log_every=2, episode_every=4, validation_cases=1, validation_episodes=1,
+                                           validation_set="easy", validation_items=4), CONFIG, models,
+                        progress=False)
+    assert row["validation_objects"] == 4  # the validation episode ran with the network (boxes always fit)
+    return out / CHECKPOINT_NAME
+
+
+def test_sp_hm_plans_a_case_with_a_trained_checkpoint(labelled, tiny_checkpoint):
+    from packing_planner.evaluation.planning import plan_case
+    from packing_sim.case_spec import physics_ready
+    from packing_sim.object_sets import draw_case
+
+    models, _, _ = labelled
+    case = physics_ready(draw_case(models, 5, 2, CONFIG.cases, split="test"), CONFIG)
+    result = plan_case(CONFIG, case, "sp-hm", seed=2, set_name="all", sequence_checkpoint=tiny_checkpoint)
+    try:
+        assert result.plan.metrics.packed == 5
+    finally:
+        result.simulator.close()
+
+
+def test_bad_manager_checkpoints_are_refused_naming_the_file(tiny_checkpoint, tmp_path):
+    from packing_planner.learning.learned_sequence import load_manager
+    from packing_planner.policies.methods import CheckpointError, make_method
+
+    with pytest.raises(CheckpointError, match="learned: give the checkpoint"):
+        make_method("sp-hm", CONFIG)
+    corrupt = tmp_path / "corrupt.pt"
+    corrupt.write_bytes(b"not a checkpoint")
+    with pytest.raises(CheckpointError, match="corrupt.pt cannot be read"):
+        load_manager(corrupt)
+    saved = torch.load(tiny_checkpoint, weights_only=False)
+    wrong = tmp_path / "wrong.pt"
+    torch.save({**saved, "train_config": {**saved["train_config"], "width": 8}}, wrong)
+    with pytest.raises(CheckpointError, match="wrong.pt does not fit a manager network of width 8"):
+        load_manager(wrong)
+    worker = tmp_path / "worker.pt"
+    torch.save({key: value for key, value in saved.items() if key != "role"}, worker)
+    with pytest.raises(CheckpointError, match="not a sequence-manager checkpoint"):
+        load_manager(worker)
+
+
+def test_the_shipped_training_yaml_equals_the_defaults():
+    from conftest import ROOT
+    from packing_sim.config import load_config
+
+    assert load_config(ROOT / "config" / "train_manager.yaml", TrainManagerConfig) == TrainManagerConfig()

@@ -1,0 +1,95 @@
+"""The bestfit sequence teacher and the manager's fit maps, against hand-computed scenes."""
+import numpy as np
+import pytest
+import trimesh
+
+from packing_sim.object_model import ObjectInstance
+from packing_sim.object_views import square_principal_views
+
+from packing_planner.geometry.object_heightmaps import instance_heightmaps
+from packing_planner.learning.manager_inputs import CHANNELS, FIT_CLIP, candidate_planes, fit_map
+from packing_planner.policies.sequence_teachers import BestFitSequence, added_volume
+from packing_planner.policies.state import PackingState
+from packing_planner.settings import HeuristicConfig, PackingConfig
+
+CONFIG = PackingConfig(heuristics=HeuristicConfig(bestfit_candidates=2))
+
+
+def cube_instance(model_factory, instance_id, size):
+    return ObjectInstance(instance_id, model_factory(trimesh.creation.box(extents=size), f"box{instance_id}"), 1.0)
+
+
+@pytest.fixture
+def model_factory(tmp_path):
+    from conftest import box_models
+
+    def make(mesh, name):
+        folder = tmp_path / name
+        folder.mkdir()
+        return box_models(folder, CONFIG, (tuple(mesh.extents),))[0]
+
+    return make
+
+
+def hole_box(size_px, depth):
+    """A box filled to `depth` everywhere but a square hole of size_px at the corner."""
+    heightmap = np.full(CONFIG.box.shape, depth, np.float32)
+    heightmap[:size_px, :size_px] = 0.0
+    return heightmap
+
+
+def test_a_cube_that_fills_the_hole_adds_its_own_volume_and_is_packed_first(model_factory):
+    cube = cube_instance(model_factory, 0, (0.1, 0.1, 0.1))  # 50 px, fits the hole exactly
+    plate = cube_instance(model_factory, 1, (0.2, 0.2, 0.02))  # larger bounding box: bbox order packs it first
+    heightmap = hole_box(50, 0.1)
+    teacher = BestFitSequence(CONFIG)
+    ranked = teacher.rank(PackingState(heightmap, (cube, plate), 0.0))
+    assert [obj.instance_id for obj in ranked] == [0, 1]
+    assert teacher.fit_ratio(heightmap, cube) == pytest.approx(1.0, rel=0.03)
+    assert -teacher.scores[0] == pytest.approx(1.0, rel=0.03) and -teacher.scores[1] > 1.0
+
+
+def test_added_volume_is_the_heightmap_sum_difference(model_factory):
+    from packing_planner.policies.placement import HeightmapMinimization
+
+    plate = cube_instance(model_factory, 1, (0.2, 0.2, 0.02))
+    heightmap = hole_box(50, 0.1)
+    choice = HeightmapMinimization(CONFIG.box, CONFIG.heuristics).choose(heightmap, instance_heightmaps(plate, CONFIG))
+    top = choice.z + choice.heightmaps.top.max()
+    corner = choice.row - choice.heightmaps.top.shape[0] // 2, choice.col - choice.heightmaps.top.shape[1] // 2
+    after = heightmap.copy()
+    window = after[corner[0]:corner[0] + choice.heightmaps.top.shape[0], corner[1]:corner[1] + choice.heightmaps.top.shape[1]]
+    window[...] = np.maximum(window, top)  # a cuboid: flat top over its whole footprint
+    expected = float(after.sum() - heightmap.sum()) * CONFIG.box.pixel_size**2
+    assert added_volume(heightmap, choice, CONFIG.box.pixel_size) == pytest.approx(expected, rel=1e-5)
+
+
+def test_only_the_largest_candidates_are_scored_and_the_rest_follow_in_bbox_order(model_factory):
+    objects = [cube_instance(model_factory, i, (0.08 + 0.02 * i,) * 3) for i in range(4)]
+    teacher = BestFitSequence(CONFIG)
+    ranked = teacher.rank(PackingState(np.zeros(CONFIG.box.shape, np.float32), tuple(objects), 0.0))
+    assert sorted(teacher.scores) == [2, 3]  # bestfit_candidates = 2: the two largest
+    assert [obj.instance_id for obj in ranked[2:]] == [1, 0]
+
+
+def test_the_fit_map_reads_one_for_a_cuboid_on_the_floor_and_more_over_a_hole(model_factory):
+    cube = cube_instance(model_factory, 0, (0.08, 0.08, 0.08))
+    views = square_principal_views(cube.scaled_mesh(), CONFIG.box.pixel_size)
+    empty = np.zeros(CONFIG.box.shape, np.float32)
+    planes = candidate_planes(empty, views, CONFIG.box, 4)
+    assert planes.shape == (len(CHANNELS), 50, 50) and 0.0 <= planes.min() <= planes.max() <= 1.0
+    fits = planes[CHANNELS.index("fit")]
+    legal = fits < 1.0
+    assert legal[25, 25] and not legal[0, 0]  # the footprint centre cannot sit on the wall
+    assert np.allclose(fits[legal] * FIT_CLIP, 1.0, atol=0.02)
+    step = np.zeros(CONFIG.box.shape, np.float32)
+    step[:, 100:] = 0.05  # half the box raised: a cube straddling the step closes a void under it
+    straddle = fit_map(step, *_surfaces(views), CONFIG.box, 4)
+    # centred on the step: a void 5 cm deep under half of the 8 cm cube's footprint
+    assert straddle[25, 25] * FIT_CLIP == pytest.approx(1 + 0.5 * 0.05 / 0.08, rel=0.01)
+
+
+def _surfaces(views):
+    from packing_planner.learning.manager_inputs import _stable_pose_surfaces
+
+    return _stable_pose_surfaces(views)
