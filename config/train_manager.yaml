@@ -9,7 +9,7 @@ factor: 4                   # working resolution = box resolution / factor (50 x
 temperature: 0.05           # softness of the teacher's distribution (its scores: minus a volume ratio)
 learning_rate: 0.001        # Adam
 batch_states: 16
-steps: 3000
+steps: 2000
 log_every: 100
 checkpoint_minutes: 5.0
 validation_cases: 6         # labelled training cases held out for loss and agreement

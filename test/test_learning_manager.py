@@ -130,3 +130,24 @@ def test_the_shipped_training_yaml_equals_the_defaults():
     from packing_sim.config import load_config
 
     assert load_config(ROOT / "config" / "train_manager.yaml", TrainManagerConfig) == TrainManagerConfig()
+
+
+def test_the_k_ablation_runs_the_bbox_order_for_k0_and_the_manager_otherwise(labelled, tiny_checkpoint, tmp_path):
+    from packing_planner.evaluation.ablations import format_ablation, run_ablation
+
+    models, _, _ = labelled
+    result = run_ablation("k", CONFIG, models, "all", cases=1, items=4, method="sp-hm", seed=0, out=tmp_path,
+                          progress=False, manager_checkpoint=tiny_checkpoint)
+    assert [row["setting"] for row in result["rows"]] == ["K=0", "K=10", "K=20", "K=30"]
+    assert [row["method"] for row in result["rows"]] == ["bbox+hm", "sp-hm", "sp-hm", "sp-hm"]
+    assert all(row["packed"]["mean"] == 4 for row in result["rows"])  # boxes always fit
+    assert "K=30" in format_ablation(result) and len(list(tmp_path.iterdir())) == 4  # a shard folder per setting
+
+
+def test_the_manager_keeps_its_working_resolution_at_other_box_resolutions():
+    from pathlib import Path
+
+    from packing_planner.learning.learned_sequence import LoadedManager
+
+    manager = LoadedManager(ManagerNet(9, width=4), factor=4, bf16=False, path=Path("x"), resolution=200)
+    assert [manager.factor_at(r) for r in (100, 200, 400)] == [2, 4, 8]  # 50 x 50 planes at each

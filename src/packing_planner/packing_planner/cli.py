@@ -99,6 +99,23 @@ def cmd_plan(args: argparse.Namespace) -> int:
     return 0
 
 
+def _ablation(args: argparse.Namespace, config: PackingConfig, models, methods: list[str]) -> int:
+    """`packing benchmark --ablation NAME`: one benchmark of the single method per setting."""
+    from packing_planner.evaluation.ablations import format_ablation, run_ablation
+
+    if len(methods) != 1:
+        raise ValueError(f"--ablation runs one method over its settings; got {len(methods)} ({', '.join(methods)})")
+    result = run_ablation(args.ablation, config, models, args.set, args.cases, args.items, methods[0], args.seed,
+                          out=args.out, workers=args.workers, worker_checkpoint=args.worker_checkpoint,
+                          manager_checkpoint=args.manager_checkpoint)
+    print(format_ablation(result))
+    json_path = Path(args.json)
+    json_path.parent.mkdir(parents=True, exist_ok=True)
+    json_path.write_text(json.dumps(result, indent=2))
+    print(f"results written to {json_path.resolve()}")
+    return 0
+
+
 def cmd_benchmark(args: argparse.Namespace) -> int:
     from packing_planner.evaluation.benchmark import check_methods, run_benchmark
     from packing_planner.evaluation.render import save_benchmark_png
@@ -108,6 +125,8 @@ def cmd_benchmark(args: argparse.Namespace) -> int:
     methods = [m.strip() for m in args.methods.split(",") if m.strip()]
     check_methods(methods, args.baseline)
     _pool, models = _load(config, args)
+    if args.ablation:
+        return _ablation(args, config, models, methods)
     result = run_benchmark(
         config, models, args.set, args.cases, args.items, methods, args.seed, workers=args.workers,
         baseline=args.baseline, out=args.out, worker_checkpoint=args.worker_checkpoint,
@@ -310,6 +329,9 @@ def build_parser() -> argparse.ArgumentParser:
     p.add_argument("--png", help="plot path (default: next to the JSON)")
     p.add_argument("--worker-checkpoint", help="checkpoint of the learned placement policy (methods ending in pp)")
     p.add_argument("--manager-checkpoint", help="checkpoint of the learned sequence policy (methods starting sp)")
+    p.add_argument("--ablation", choices=("k", "intervals", "resolution"),
+                   help="the paper's ablations for the one method in --methods: top-K (0, 10, 20, 30), orientation "
+                        "intervals (pi/2, pi/4), box resolution (100, 200, 400)")
     _add_common(p)
     p.set_defaults(func=cmd_benchmark)
 

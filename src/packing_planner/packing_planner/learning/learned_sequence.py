@@ -32,9 +32,14 @@ class LoadedManager:
     """A trained manager network and its working resolution."""
 
     net: ManagerNet
-    factor: int
+    factor: int  # pooling factor at the resolution it was trained at
     bf16: bool
     path: Path
+    resolution: int = 200  # box heightmap pixels a side it was trained at
+
+    def factor_at(self, resolution: int) -> int:
+        """The pooling factor that gives the trained working resolution at another box resolution."""
+        return max(1, round(self.factor * resolution / self.resolution))
 
 
 def manager_from_state(saved: Any, path: Path) -> LoadedManager:
@@ -57,7 +62,7 @@ def manager_from_state(saved: Any, path: Path) -> LoadedManager:
                               f"{train['width']}: {str(err).splitlines()[0]}") from err
     bf16 = bf16_supported()
     net = net.eval().to(memory_format=torch.channels_last) if bf16 else net.eval()
-    return LoadedManager(net, int(train["factor"]), bf16, Path(path))
+    return LoadedManager(net, int(train["factor"]), bf16, Path(path), int(saved.get("box_resolution", 200)))
 
 
 def load_manager(path: Path) -> LoadedManager:
@@ -88,7 +93,8 @@ class LearnedSequence:
 
     def score(self, box_heightmap: np.ndarray, slots: list[tuple[ObjectInstance, np.ndarray]]) -> np.ndarray:
         """The network's score of each (instance, views) slot, in slot order."""
-        box, factor = self._config.box, self.manager.factor
+        box = self._config.box
+        factor = self.manager.factor_at(box.resolution)
         planes = []
         for instance, views in slots:
             if instance.instance_id not in self._objects:

@@ -2,8 +2,8 @@
 
 Each of the top-K candidate objects is one image (manager_inputs.CHANNELS at
 the working resolution); the encoder (ResNet-18's 2-2-2-2 basic blocks at
-widths w, 2w, 4w, 8w, a 3x3 stride-1 stem since the images are small, global
-average pooling) and the head (three fully connected layers) are shared by the
+widths w, 2w, 4w, 8w, a 3x3 stride-2 stem in place of the 7x7 one and its
+max pool since the images are small, global average pooling) and the head (three fully connected layers) are shared by the
 slots, so every slot is scored alike. The head also sees the slot's rank by
 bounding-box volume (0 the largest, 1 the K-th): a teacher that scores only
 the largest objects is learnable. Empty slots score -inf.
@@ -39,7 +39,7 @@ class ManagerNet(nn.Module):
     def __init__(self, in_channels: int, width: int = 16) -> None:
         super().__init__()
         widths = [width, 2 * width, 4 * width, 8 * width]
-        self.stem = nn.Sequential(nn.Conv2d(in_channels, width, 3, 1, 1, bias=False), nn.BatchNorm2d(width),
+        self.stem = nn.Sequential(nn.Conv2d(in_channels, width, 3, 2, 1, bias=False), nn.BatchNorm2d(width),
                                   nn.ReLU(inplace=True))
         layers, previous = [], width
         for level, channels in enumerate(widths):

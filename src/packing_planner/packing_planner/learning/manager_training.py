@@ -60,7 +60,7 @@ class TrainManagerConfig:
     temperature: float = 0.05  # softness of the teacher's distribution (its scores: minus a volume ratio)
     learning_rate: float = 1e-3
     batch_states: int = 16
-    steps: int = 3000
+    steps: int = 2000
     log_every: int = 100
     checkpoint_minutes: float = 5.0
     validation_cases: int = 6  # labelled training cases held out for the loss and agreement
@@ -119,7 +119,7 @@ class _ValidationEpisodes:
 
     def run(self, net: ManagerNet, factor: int) -> tuple[float, float]:
         """Mean (objects packed, J) over the cases."""
-        manager = LoadedManager(net, factor, False, Path("(training)"))
+        manager = LoadedManager(net, factor, False, Path("(training)"), self.config.box.resolution)
         simulator = PackingSimulator(self.config.box, self.config.sim)
         packed, objective = [], []
         try:
@@ -186,6 +186,7 @@ def train_manager(
                     "model": net.state_dict(), "optimizer": optimizer.state_dict(), "step": step, "log": rows,
                     "numpy_rng": rng.bit_generator.state, "torch_rng": torch.get_rng_state(),
                     "train_config": asdict(train), "channels": CHANNELS, "role": "manager",
+                    "box_resolution": config.box.resolution,
                 })
                 last_save = time.monotonic()
     write_log(out / "log.csv", rows, LOG_FIELDS)
