@@ -68,6 +68,12 @@ def test_tiny_manager_training_lowers_the_loss_and_resumes_bit_for_bit(labelled,
     log = torch.load(tmp_path / "straight" / CHECKPOINT_NAME, weights_only=False)["log"]
     assert log[-1]["train_loss"] < log[0]["train_loss"]
     assert (tmp_path / "straight" / "log.csv").exists() and (tmp_path / "straight" / "curve.png").exists()
+    from packing_planner.learning.learned_sequence import load_manager
+
+    shipped = load_manager(tmp_path / "straight" / "manager.pt")  # float16 weights load like the checkpoint
+    full = load_manager(tmp_path / "straight" / CHECKPOINT_NAME)
+    weights = [(a, b) for a, b in zip(shipped.net.state_dict().values(), full.net.state_dict().values())]
+    assert all(torch.allclose(a.float(), b.float(), rtol=1e-2, atol=1e-3) for a, b in weights)
 
     train_manager(TrainManagerConfig(out=str(tmp_path / "resumed"), **dict(settings, steps=20)), CONFIG, models,
                   progress=False)
@@ -104,12 +110,19 @@ def test_sp_hm_plans_a_case_with_a_trained_checkpoint(labelled, tiny_checkpoint)
         result.simulator.close()
 
 
-def test_bad_manager_checkpoints_are_refused_naming_the_file(tiny_checkpoint, tmp_path):
+def test_bad_manager_checkpoints_are_refused_naming_the_file(tiny_checkpoint, tmp_path, monkeypatch):
+    from dataclasses import replace
+
     from packing_planner.learning.learned_sequence import load_manager
     from packing_planner.policies.methods import CheckpointError, make_method
 
+    from packing_planner.policies import methods
+
+    monkeypatch.setitem(methods.SEQUENCES, "sp", replace(methods.SEQUENCES["sp"], shipped=tmp_path / "none.pt"))
     with pytest.raises(CheckpointError, match="learned: give the checkpoint"):
-        make_method("sp-hm", CONFIG)
+        make_method("sp-hm", CONFIG)  # no checkpoint given and none shipped
+    monkeypatch.setitem(methods.SEQUENCES, "sp", replace(methods.SEQUENCES["sp"], shipped=tiny_checkpoint))
+    assert make_method("sp-hm", CONFIG)[0].manager.path == tiny_checkpoint  # the shipped one is the default
     corrupt = tmp_path / "corrupt.pt"
     corrupt.write_bytes(b"not a checkpoint")
     with pytest.raises(CheckpointError, match="corrupt.pt cannot be read"):

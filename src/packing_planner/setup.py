@@ -7,13 +7,14 @@ setup(
     name=PACKAGE,
     version="0.1.0",
     packages=find_packages(exclude=["test"]),
+    package_data={PACKAGE: ["checkpoints/*.pt"]},
     data_files=[
         ("share/ament_index/resource_index/packages", ["resource/" + PACKAGE]),
         ("share/" + PACKAGE, ["package.xml"]),
         ("share/" + PACKAGE + "/launch", ["launch/packing.launch.py"]),
     ],
     install_requires=["setuptools"],
-    zip_safe=True,
+    zip_safe=False,  # the shipped checkpoints are read as files
     maintainer="Packing planner maintainers",
     description=open("package.xml").read().split("<description>")[1].split("</description>")[0],
     license="Apache-2.0",

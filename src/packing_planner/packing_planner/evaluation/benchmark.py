@@ -34,7 +34,14 @@ from packing_planner.evaluation.cases import prepare_case
 from packing_planner.evaluation.episode import PolicyPlacer, case_heightmaps, run_episode
 from packing_planner.evaluation.shards import ShardStore, shard_inputs
 from packing_planner.evaluation.statistics import paired_differences, summarize
-from packing_planner.policies.methods import PLACEMENTS, SEQUENCES, make_method, method_factories, method_parts
+from packing_planner.policies.methods import (
+    PLACEMENTS,
+    SEQUENCES,
+    PolicyKind,
+    make_method,
+    method_factories,
+    method_parts,
+)
 from packing_sim.mesh_cache import file_digest
 
 WORKER_START_METHOD = "spawn"  # see the module docstring
@@ -103,8 +110,17 @@ def method_checkpoints(method: str, manager_checkpoint: str | Path | None, worke
                        ) -> tuple[str | Path | None, str | Path | None]:
     """(sequence, placement) checkpoints of a method: each one only where that policy is learned."""
     sequence, placement = method_parts(method)
-    return (manager_checkpoint if SEQUENCES[sequence].load is not None else None,
-            worker_checkpoint if PLACEMENTS[placement].load is not None else None)
+    return (_checkpoint_of(SEQUENCES[sequence], manager_checkpoint),
+            _checkpoint_of(PLACEMENTS[placement], worker_checkpoint))
+
+
+def _checkpoint_of(kind: PolicyKind, given: str | Path | None) -> str | Path | None:
+    """None for a heuristic; for a learned policy the given checkpoint, else the shipped one when there is one."""
+    if kind.load is None:
+        return None
+    if given is None and kind.shipped is not None and kind.shipped.is_file():
+        return kind.shipped
+    return given
 
 
 def check_methods(methods: Sequence[str], baseline: str | None = None) -> None:
@@ -148,6 +164,9 @@ def run_benchmark(
     check_methods(methods, baseline)
     for method in methods:  # a learned method without its checkpoint fails here, before any work
         method_factories(method, *method_checkpoints(method, manager_checkpoint, worker_checkpoint))
+    learned = [method_checkpoints(method, manager_checkpoint, worker_checkpoint) for method in methods]
+    manager_checkpoint = next((manager for manager, _ in learned if manager is not None), manager_checkpoint)
+    worker_checkpoint = next((worker for _, worker in learned if worker is not None), worker_checkpoint)
     inputs = shard_inputs(config, models, set_name, items, seed)
     if worker_checkpoint is not None:
         inputs["worker_checkpoint"] = file_digest(worker_checkpoint)

@@ -37,12 +37,13 @@ from packing_planner.learning.manager_data import LabelledSequenceStates, Manage
 from packing_planner.learning.manager_inputs import CHANNELS
 from packing_planner.learning.manager_net import ManagerNet
 from packing_planner.learning.placement_net import bf16_supported
-from packing_planner.learning.training_io import plot_curve, save_checkpoint, write_log
+from packing_planner.learning.training_io import half_precision, plot_curve, save_checkpoint, write_log
 from packing_planner.learning.worker_data import shard_paths
 from packing_planner.policies.placement import HeightmapMinimization
 from packing_planner.settings import PackingConfig
 
-CHECKPOINT_NAME = "checkpoint.pt"
+CHECKPOINT_NAME = "checkpoint.pt"  # everything a resumed run needs
+WEIGHTS_NAME = "manager.pt"  # what ships: float16 weights, config and log (no optimizer state)
 LOG_FIELDS = ("step", "train_loss", "validation_loss", "validation_agreement", "validation_objects",
               "validation_objective", "seconds")
 VALIDATION_SEED = 900_000  # validation episodes use training-stream seeds from here on
@@ -141,7 +142,10 @@ def train_manager(
     train: TrainManagerConfig, config: PackingConfig, models: Sequence[ObjectModel], resume: bool = False,
     progress: bool = True,
 ) -> dict[str, Any]:
-    """Run (or resume) the manager's distillation; returns the last log row."""
+    """Run (or resume) the manager's distillation; returns the last log row.
+
+    Writes OUT/checkpoint.pt (to resume), OUT/manager.pt (float16 weights to ship), log.csv and curve.png.
+    """
     out = Path(train.out)
     out.mkdir(parents=True, exist_ok=True)
     states = LabelledSequenceStates(shard_paths(train.labels), config, models, train.factor, train.temperature)
@@ -182,12 +186,13 @@ def train_manager(
                                      float(loss.detach()), time.monotonic() - start))
                 bar.set_postfix(loss=f"{rows[-1]['train_loss']:.3f}", agree=f"{rows[-1]['validation_agreement']:.2f}")
             if time.monotonic() - last_save > 60 * train.checkpoint_minutes or step == train.steps:
+                described = {"train_config": asdict(train), "channels": CHANNELS, "role": "manager",
+                             "box_resolution": config.box.resolution, "step": step, "log": rows}
                 save_checkpoint(checkpoint, {
-                    "model": net.state_dict(), "optimizer": optimizer.state_dict(), "step": step, "log": rows,
+                    **described, "model": net.state_dict(), "optimizer": optimizer.state_dict(),
                     "numpy_rng": rng.bit_generator.state, "torch_rng": torch.get_rng_state(),
-                    "train_config": asdict(train), "channels": CHANNELS, "role": "manager",
-                    "box_resolution": config.box.resolution,
                 })
+                save_checkpoint(out / WEIGHTS_NAME, {**described, "model": half_precision(net.state_dict())})
                 last_save = time.monotonic()
     write_log(out / "log.csv", rows, LOG_FIELDS)
     plot_curve(out / "curve.png", rows, "distillation loss (cross-entropy)", [

@@ -15,6 +15,11 @@ def save_checkpoint(path: Path, payload: dict[str, Any]) -> None:
     temporary.replace(path)
 
 
+def half_precision(state: dict[str, torch.Tensor]) -> dict[str, torch.Tensor]:
+    """A state dict with float tensors stored as float16 (half the file; loaders cast back to float32)."""
+    return {name: tensor.half() if tensor.is_floating_point() else tensor for name, tensor in state.items()}
+
+
 def write_log(path: Path, rows: Sequence[dict[str, float]], fields: Sequence[str]) -> None:
     with open(path, "w", newline="") as stream:
         writer = csv.DictWriter(stream, fieldnames=list(fields), extrasaction="ignore")

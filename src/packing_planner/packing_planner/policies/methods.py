@@ -30,6 +30,7 @@ from packing_planner.policies.sequence import BoundingBoxSequence, RandomSequenc
 from packing_planner.policies.sequence_teachers import BestFitSequence
 
 P = TypeVar("P")  # a SequencePolicy or a PlacementPolicy
+SHIPPED = Path(__file__).resolve().parent.parent / "checkpoints"  # trained checkpoints installed with the package
 
 
 class UnknownMethodError(ValueError):
@@ -48,6 +49,7 @@ class PolicyKind(Generic[P]):
     load: Callable[[Path], Any] | None = None  # reads a checkpoint file; None: a heuristic (takes none)
     needs_simulator: bool = False  # checks candidates in physics: in-process only (benchmark, plan)
     teacher: bool = False  # a sequence teacher: keeps per-object scores a manager is distilled from
+    shipped: Path | None = None  # the committed checkpoint a learned policy loads when given none
 
 
 def _learned(module: str, function: str) -> Callable[..., Any]:
@@ -69,7 +71,7 @@ SEQUENCES: dict[str, PolicyKind[SequencePolicy]] = {
     "volume": PolicyKind(lambda config, seed, model: VolumeSequence()),
     "bestfit": PolicyKind(lambda config, seed, model: BestFitSequence(config), teacher=True),
     "sp": PolicyKind(_learned("learned_sequence", "build_sequence"),
-                     load=_learned("learned_sequence", "load_manager")),
+                     load=_learned("learned_sequence", "load_manager"), shipped=SHIPPED / "manager.pt"),
 }
 
 PLACEMENTS: dict[str, PolicyKind[PlacementPolicy]] = {
@@ -113,7 +115,9 @@ class PolicyFactory(Generic[P]):
                 f"leave the checkpoint empty or choose a learned {role} policy"
             )
         if kind.load is not None and not checkpoint:
-            raise CheckpointError(f"{role} policy {name!r} is learned: give the checkpoint file to load it from")
+            if kind.shipped is None or not kind.shipped.is_file():
+                raise CheckpointError(f"{role} policy {name!r} is learned: give the checkpoint file to load it from")
+            checkpoint = kind.shipped
         self.role, self.name, self.kind = role, name, kind
         self.checkpoint = Path(checkpoint) if checkpoint else None
         self._model: Any = None
