@@ -164,3 +164,14 @@ def test_the_manager_keeps_its_working_resolution_at_other_box_resolutions():
 
     manager = LoadedManager(ManagerNet(9, width=4), factor=4, bf16=False, path=Path("x"), resolution=200)
     assert [manager.factor_at(r) for r in (100, 200, 400)] == [2, 4, 8]  # 50 x 50 planes at each
+
+
+def test_benchmark_shards_of_a_learned_method_carry_its_checkpoint_digest(labelled, tiny_checkpoint, tmp_path):
+    from packing_planner.evaluation.benchmark import run_benchmark
+    from packing_sim.mesh_cache import file_digest
+
+    models, _, _ = labelled
+    run_benchmark(CONFIG, models, "all", 1, 4, ["bbox-hm", "sp-hm"], 0, progress=False, out=tmp_path,
+                  manager_checkpoint=tiny_checkpoint)
+    names = sorted(p.name for p in tmp_path.glob("*/case*.json"))
+    assert names == ["case0000-bbox-hm.json", f"case0000-sp-hm@{file_digest(tiny_checkpoint)[:12]}.json"]

@@ -164,15 +164,13 @@ def run_benchmark(
     check_methods(methods, baseline)
     for method in methods:  # a learned method without its checkpoint fails here, before any work
         method_factories(method, *method_checkpoints(method, manager_checkpoint, worker_checkpoint))
-    learned = [method_checkpoints(method, manager_checkpoint, worker_checkpoint) for method in methods]
-    manager_checkpoint = next((manager for manager, _ in learned if manager is not None), manager_checkpoint)
-    worker_checkpoint = next((worker for _, worker in learned if worker is not None), worker_checkpoint)
+    learned = {method: method_checkpoints(method, manager_checkpoint, worker_checkpoint) for method in methods}
+    manager_checkpoint = next((m for m, _ in learned.values() if m is not None), manager_checkpoint)
+    worker_checkpoint = next((w for _, w in learned.values() if w is not None), worker_checkpoint)
+    versions = {method: "-".join(file_digest(c)[:12] for c in checkpoints if c is not None)
+                for method, checkpoints in learned.items() if any(c is not None for c in checkpoints)}
     inputs = shard_inputs(config, models, set_name, items, seed)
-    if worker_checkpoint is not None:
-        inputs["worker_checkpoint"] = file_digest(worker_checkpoint)
-    if manager_checkpoint is not None:
-        inputs["manager_checkpoint"] = file_digest(manager_checkpoint)
-    store = ShardStore(out, inputs) if out is not None else None
+    store = ShardStore(out, inputs, versions) if out is not None else None
     units = [Unit(case, seed + case, method) for case in range(cases) for method in methods]
     rows = {unit: store.load(unit.case, unit.method) for unit in units} if store else {}
     rows = {unit: row for unit, row in rows.items() if row is not None}

@@ -7,7 +7,9 @@ content key of the canonical mesh, so another objects folder or mesh scale
 gives another key), set name, items per case and base seed. Runs with other
 arguments therefore never read each other's shards; the number of cases and
 workers are not in the key, so a run with more cases reuses the finished ones.
-OUT/<key>/key.json records the hashed inputs. Files are written atomically
+OUT/<key>/key.json records the hashed inputs. A learned method's shards carry
+its checkpoints' digests in their names (case0003-sp-hm@1a2b3c4d5e6f.json), so
+a new checkpoint reruns only the methods that load it. Files are written atomically
 (temporary file, then os.replace), so an interrupted run leaves no half shard.
 """
 from __future__ import annotations
@@ -44,7 +46,9 @@ def shard_inputs(
 class ShardStore:
     """The shard folder of one set of inputs under `out`."""
 
-    def __init__(self, out: str | Path, inputs: dict[str, Any]) -> None:
+    def __init__(self, out: str | Path, inputs: dict[str, Any], versions: dict[str, str] | None = None) -> None:
+        """versions: per learned method, a digest of its checkpoints (part of its shard names)."""
+        self.versions = dict(versions or {})
         if Path(out).exists() and not Path(out).is_dir():
             raise ValueError(f"the shard folder {out} is a file; give --out a folder (new, or one of an earlier run)")
         self.key = cache_key("benchmark", inputs)[:16]
@@ -54,7 +58,8 @@ class ShardStore:
 
     def path(self, case: int, method: str) -> Path:
         """Where the unit's row is (or will be) written."""
-        return self.folder / f"case{case:04d}-{method}.json"
+        version = f"@{self.versions[method]}" if method in self.versions else ""
+        return self.folder / f"case{case:04d}-{method}{version}.json"
 
     def load(self, case: int, method: str) -> dict[str, Any] | None:
         """The unit's row, or None when it has not finished."""
