@@ -27,9 +27,9 @@ from tqdm import tqdm
 
 from packing_sim.object_model import ObjectModel
 
-from packing_planner.learning.placement_net import PlacementUNet, bf16_supported
+from packing_planner.learning.placement_net import PlacementUNet
 from packing_planner.learning.student_inputs import CHANNELS
-from packing_planner.learning.training_io import plot_curve, save_checkpoint, write_log
+from packing_planner.learning.training_io import TrainingRun, plot_curve, save_checkpoint, write_log
 from packing_planner.learning.worker_data import SYMMETRIES, LabelledStates, WorkerSample, shard_paths
 from packing_planner.settings import PackingConfig
 
@@ -122,21 +122,10 @@ def train_worker(
     states = LabelledStates(shard_paths(train.labels), config, models, train.factor, train.temperature)
     train_ids, validation_ids = split_states(states, train.validation_cases)
     torch.manual_seed(train.seed)
-    net = PlacementUNet(len(CHANNELS), train.width)
-    bf16 = bf16_supported()
-    if bf16:
-        net = net.to(memory_format=torch.channels_last)
-    optimizer = torch.optim.Adam(net.parameters(), lr=train.learning_rate)
-    rng = np.random.default_rng(train.seed)
-    step, rows = 0, []
     checkpoint = out / CHECKPOINT_NAME
-    if resume and checkpoint.exists():
-        saved = torch.load(checkpoint, weights_only=False)
-        net.load_state_dict(saved["model"])
-        optimizer.load_state_dict(saved["optimizer"])
-        rng.bit_generator.state = saved["numpy_rng"]
-        torch.set_rng_state(saved["torch_rng"])
-        step, rows = saved["step"], saved["log"]
+    run = TrainingRun.start(PlacementUNet(len(CHANNELS), train.width), train.learning_rate, train.seed, checkpoint,
+                            resume)
+    net, optimizer, rng, bf16, step, rows = run.net, run.optimizer, run.rng, run.bf16, run.step, run.rows
     last_save = time.monotonic()
     start = time.monotonic() - (rows[-1]["seconds"] if rows else 0.0)
     with tqdm(total=train.steps, initial=step, desc="training worker", unit="step", disable=not progress) as bar:
@@ -156,11 +145,8 @@ def train_worker(
                                      train.target))
                 bar.set_postfix(loss=f"{rows[-1]['train_loss']:.3f}", agree=f"{rows[-1]['validation_agreement']:.2f}")
             if time.monotonic() - last_save > 60 * train.checkpoint_minutes or step == train.steps:
-                save_checkpoint(checkpoint, {
-                    "model": net.state_dict(), "optimizer": optimizer.state_dict(), "step": step, "log": rows,
-                    "numpy_rng": rng.bit_generator.state, "torch_rng": torch.get_rng_state(),
-                    "train_config": asdict(train), "channels": CHANNELS,
-                })
+                run.step, run.rows = step, rows
+                save_checkpoint(checkpoint, {**run.state(), "train_config": asdict(train), "channels": CHANNELS})
                 last_save = time.monotonic()
     write_log(out / "log.csv", rows, LOG_FIELDS)
     plot_curve(out / "curve.png", rows, "distillation loss",

@@ -25,6 +25,7 @@ from packing_planner.geometry.landing import landing_height_map
 from packing_planner.geometry.object_heightmaps import OrientedHeightmaps
 from packing_planner.learning.placement_net import PlacementUNet, bf16_supported
 from packing_planner.learning.student_inputs import CHANNELS, orientation_planes
+from packing_planner.learning.training_io import read_checkpoint
 from packing_planner.policies.base import PlacementCandidates, PlacementChoice
 from packing_planner.policies.methods import CheckpointError
 from packing_planner.policies.placement import HeightmapMinimization
@@ -45,10 +46,7 @@ class LoadedWorker:
 
 def load_worker(path: Path) -> LoadedWorker:
     """Read a worker checkpoint (training checkpoint or the committed fp16 one); CheckpointError naming the file."""
-    try:
-        saved: Any = torch.load(path, map_location="cpu", weights_only=False)
-    except Exception as err:  # noqa: BLE001 - torch raises many kinds for a corrupt file
-        raise CheckpointError(f"worker checkpoint {path} cannot be read: {err}") from err
+    saved: Any = read_checkpoint(path, "worker")
     if not isinstance(saved, dict) or not {"model", "train_config", "channels"} <= set(saved):
         raise CheckpointError(f"worker checkpoint {path} is not a placement-worker checkpoint "
                               "(needs model, train_config, channels; write it with `packing train worker`)")

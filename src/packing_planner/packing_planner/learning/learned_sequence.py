@@ -22,6 +22,7 @@ from packing_planner.learning.manager_data import slot_ranks
 from packing_planner.learning.manager_inputs import CHANNELS, assemble, state_planes, view_planes
 from packing_planner.learning.manager_net import ManagerNet
 from packing_planner.learning.placement_net import bf16_supported
+from packing_planner.learning.training_io import read_checkpoint
 from packing_planner.policies.methods import CheckpointError
 from packing_planner.policies.state import PackingState, top_k_by_bbox
 from packing_planner.settings import PackingConfig
@@ -67,10 +68,7 @@ def manager_from_state(saved: Any, path: Path) -> LoadedManager:
 
 def load_manager(path: Path) -> LoadedManager:
     """Read a manager checkpoint (training checkpoint or the committed fp16 one); CheckpointError naming the file."""
-    try:
-        saved: Any = torch.load(path, map_location="cpu", weights_only=False)
-    except Exception as err:  # noqa: BLE001 - torch raises many kinds for a corrupt file
-        raise CheckpointError(f"manager checkpoint {path} cannot be read: {err}") from err
+    saved: Any = read_checkpoint(path, "manager")
     return manager_from_state(saved, Path(path))
 
 

@@ -22,26 +22,12 @@ from packing_sim.config import BoxSpec
 
 from packing_planner.geometry.box_heightmap import downsample_max
 from packing_planner.geometry.landing import landing_height_map, legal_mask
+from packing_planner.learning.student_inputs import canvas, working_shape
 
 CHANNELS = ("box", "front", "rear", "left", "right", "top", "bottom", "fit", "fit_turned")
 FIT_CLIP = 4.0  # added volume / object volume above this reads as "no fit"
 BOTTOM_QUANTUM = 0.002  # m: bottoms floored to this step (few levels keep Eq. 1 fast; lower is conservative)
 _TOP, _BOTTOM = 4, 5  # PRINCIPAL_VIEW_NAMES slots
-
-
-def working_shape(box: BoxSpec, factor: int) -> tuple[int, int]:
-    """Shape of the planes: the box heightmap's, divided by factor (rounded up)."""
-    return -(-box.shape[0] // factor), -(-box.shape[1] // factor)
-
-
-def _canvas(image: np.ndarray, shape: tuple[int, int]) -> np.ndarray:
-    """`image` centred on a zero canvas of `shape` (cropped symmetrically when larger)."""
-    canvas = np.zeros(shape, np.float32)
-    rows, cols = min(image.shape[0], shape[0]), min(image.shape[1], shape[1])
-    top, left = (image.shape[0] - rows) // 2, (image.shape[1] - cols) // 2
-    r0, c0 = (shape[0] - rows) // 2, (shape[1] - cols) // 2
-    canvas[r0 : r0 + rows, c0 : c0 + cols] = image[top : top + rows, left : left + cols]
-    return canvas
 
 
 def _stable_pose_surfaces(views: np.ndarray) -> tuple[np.ndarray, np.ndarray, float]:
@@ -102,8 +88,8 @@ def _pooled(stack: np.ndarray, factor: int) -> np.ndarray:
 
 def view_planes(views: np.ndarray, box: BoxSpec, factor: int) -> np.ndarray:
     """float32 (6, *working_shape): the views centred on a box-sized canvas, pooled, / box height (per object)."""
-    canvas = np.stack([_canvas(view, box.shape) for view in views])
-    return np.clip(_pooled(canvas, factor) / np.float32(box.height), 0.0, 1.0)
+    centred = np.stack([canvas(view, box.shape) for view in views])
+    return np.clip(_pooled(centred, factor) / np.float32(box.height), 0.0, 1.0)
 
 
 def state_planes(box_heightmap: np.ndarray, views: np.ndarray, box: BoxSpec, factor: int) -> np.ndarray:

@@ -36,8 +36,7 @@ from packing_planner.learning.learned_sequence import LearnedSequence, LoadedMan
 from packing_planner.learning.manager_data import LabelledSequenceStates, ManagerSample
 from packing_planner.learning.manager_inputs import CHANNELS
 from packing_planner.learning.manager_net import ManagerNet
-from packing_planner.learning.placement_net import bf16_supported
-from packing_planner.learning.training_io import half_precision, plot_curve, save_checkpoint, write_log
+from packing_planner.learning.training_io import TrainingRun, half_precision, plot_curve, save_checkpoint, write_log
 from packing_planner.learning.worker_data import shard_paths
 from packing_planner.policies.placement import HeightmapMinimization
 from packing_planner.settings import PackingConfig
@@ -152,21 +151,10 @@ def train_manager(
     train_ids, validation_ids = split_states(states, train.validation_cases)
     episodes = _ValidationEpisodes.prepare(train, config, models) if train.validation_episodes > 0 else None
     torch.manual_seed(train.seed)
-    net = ManagerNet(len(CHANNELS), train.width)
-    bf16 = bf16_supported()
-    if bf16:
-        net = net.to(memory_format=torch.channels_last)
-    optimizer = torch.optim.Adam(net.parameters(), lr=train.learning_rate)
-    rng = np.random.default_rng(train.seed)
-    step, rows = 0, []
     checkpoint = out / CHECKPOINT_NAME
-    if resume and checkpoint.exists():
-        saved = torch.load(checkpoint, weights_only=False)
-        net.load_state_dict(saved["model"])
-        optimizer.load_state_dict(saved["optimizer"])
-        rng.bit_generator.state = saved["numpy_rng"]
-        torch.set_rng_state(saved["torch_rng"])
-        step, rows = saved["step"], saved["log"]
+    run = TrainingRun.start(ManagerNet(len(CHANNELS), train.width), train.learning_rate, train.seed, checkpoint,
+                            resume)
+    net, optimizer, rng, bf16, step, rows = run.net, run.optimizer, run.rng, run.bf16, run.step, run.rows
     last_save = time.monotonic()
     start = time.monotonic() - (rows[-1]["seconds"] if rows else 0.0)
     with tqdm(total=train.steps, initial=step, desc="training manager", unit="step", disable=not progress) as bar:
@@ -188,10 +176,8 @@ def train_manager(
             if time.monotonic() - last_save > 60 * train.checkpoint_minutes or step == train.steps:
                 described = {"train_config": asdict(train), "channels": CHANNELS, "role": "manager",
                              "box_resolution": config.box.resolution, "step": step, "log": rows}
-                save_checkpoint(checkpoint, {
-                    **described, "model": net.state_dict(), "optimizer": optimizer.state_dict(),
-                    "numpy_rng": rng.bit_generator.state, "torch_rng": torch.get_rng_state(),
-                })
+                run.step, run.rows = step, rows
+                save_checkpoint(checkpoint, {**run.state(), **described})
                 save_checkpoint(out / WEIGHTS_NAME, {**described, "model": half_precision(net.state_dict())})
                 last_save = time.monotonic()
     write_log(out / "log.csv", rows, LOG_FIELDS)

@@ -28,14 +28,14 @@ def working_shape(box: BoxSpec, factor: int) -> tuple[int, int]:
     return -(-box.shape[0] // factor), -(-box.shape[1] // factor)
 
 
-def _canvas(image: np.ndarray, shape: tuple[int, int]) -> np.ndarray:
+def canvas(image: np.ndarray, shape: tuple[int, int]) -> np.ndarray:
     """`image` centred on a zero canvas of `shape` (cropped symmetrically when larger)."""
-    canvas = np.zeros(shape, np.float32)
+    out = np.zeros(shape, np.float32)
     rows, cols = min(image.shape[0], shape[0]), min(image.shape[1], shape[1])
     top, left = (image.shape[0] - rows) // 2, (image.shape[1] - cols) // 2
     r0, c0 = (shape[0] - rows) // 2, (shape[1] - cols) // 2
-    canvas[r0 : r0 + rows, c0 : c0 + cols] = image[top : top + rows, left : left + cols]
-    return canvas
+    out[r0 : r0 + rows, c0 : c0 + cols] = image[top : top + rows, left : left + cols]
+    return out
 
 
 def orientation_planes(
@@ -51,8 +51,8 @@ def orientation_planes(
         downsample_max(box_heightmap, factor),
         downsample_max(reachable, factor),
         downsample_max(legal.astype(np.float32), factor),
-        _canvas(downsample_max(oriented.top, factor), shape),
-        _canvas(downsample_max(bottom, factor), shape),
+        canvas(downsample_max(oriented.top, factor), shape),
+        canvas(downsample_max(bottom, factor), shape),
     ])
     planes[[0, 1, 3, 4]] /= np.float32(box.height)
     return np.clip(planes, 0.0, 1.0).astype(np.float32)

@@ -1,11 +1,59 @@
-"""What every training run writes beside its checkpoint: atomic checkpoint saves, a CSV log, a PNG curve."""
+"""What every training run shares: its resumable state, atomic checkpoint saves, a CSV log, a PNG curve."""
 from __future__ import annotations
 
 import csv
+from dataclasses import dataclass
 from pathlib import Path
 from typing import Any, Sequence
 
+import numpy as np
 import torch
+
+from packing_planner.learning.placement_net import bf16_supported
+from packing_planner.policies.methods import CheckpointError
+
+
+@dataclass
+class TrainingRun:
+    """A resumable run: the network (channels_last when bf16 pays), Adam, the generator, the step, the log."""
+
+    net: torch.nn.Module
+    optimizer: torch.optim.Optimizer
+    rng: np.random.Generator
+    bf16: bool
+    step: int = 0
+    rows: list[dict[str, Any]] | None = None
+
+    @classmethod
+    def start(cls, net: torch.nn.Module, learning_rate: float, seed: int, checkpoint: Path,
+              resume: bool) -> TrainingRun:
+        """A fresh run (the net built after torch.manual_seed(seed)), or the one saved in `checkpoint`."""
+        bf16 = bf16_supported()
+        if bf16:
+            net = net.to(memory_format=torch.channels_last)
+        run = cls(net, torch.optim.Adam(net.parameters(), lr=learning_rate), np.random.default_rng(seed), bf16,
+                  0, [])
+        if resume and checkpoint.exists():
+            saved = torch.load(checkpoint, weights_only=False)
+            net.load_state_dict(saved["model"])
+            run.optimizer.load_state_dict(saved["optimizer"])
+            run.rng.bit_generator.state = saved["numpy_rng"]
+            torch.set_rng_state(saved["torch_rng"])
+            run.step, run.rows = saved["step"], saved["log"]
+        return run
+
+    def state(self) -> dict[str, Any]:
+        """What a checkpoint needs to resume this run bit for bit."""
+        return {"model": self.net.state_dict(), "optimizer": self.optimizer.state_dict(), "step": self.step,
+                "log": self.rows, "numpy_rng": self.rng.bit_generator.state, "torch_rng": torch.get_rng_state()}
+
+
+def read_checkpoint(path: Path, what: str) -> Any:
+    """torch.load on the CPU; CheckpointError naming `what` and the file when it cannot be read."""
+    try:
+        return torch.load(path, map_location="cpu", weights_only=False)
+    except Exception as err:  # noqa: BLE001 - torch raises many kinds for a corrupt file
+        raise CheckpointError(f"{what} checkpoint {path} cannot be read: {err}") from err
 
 
 def save_checkpoint(path: Path, payload: dict[str, Any]) -> None:
