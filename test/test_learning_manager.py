@@ -54,7 +54,7 @@ def test_states_build_planes_per_filled_slot(labelled):
 
 
 def test_empty_slots_score_minus_infinity():
-    net = ManagerNet(9, width=4).eval()
+    net = ManagerNet(9, width=4, fit_channels=(7, 8)).eval()
     valid = torch.tensor([[True, False, True]])
     scores = net(torch.rand(1, 3, 9, 20, 20), torch.tensor([[0.0, 0.5, 1.0]]), valid)
     assert torch.isinf(scores[0, 1]) and torch.isfinite(scores[0, [0, 2]]).all()

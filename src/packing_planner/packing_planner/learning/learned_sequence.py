@@ -19,7 +19,7 @@ import torch
 from packing_sim.object_model import ObjectInstance
 
 from packing_planner.learning.manager_data import slot_ranks
-from packing_planner.learning.manager_inputs import CHANNELS, assemble, state_planes, view_planes
+from packing_planner.learning.manager_inputs import CHANNELS, FIT_CHANNELS, assemble, state_planes, view_planes
 from packing_planner.learning.manager_net import ManagerNet
 from packing_planner.learning.placement_net import bf16_supported
 from packing_planner.learning.training_io import read_checkpoint
@@ -43,6 +43,11 @@ class LoadedManager:
         return max(1, round(self.factor * resolution / self.resolution))
 
 
+def manager_net(width: int) -> ManagerNet:
+    """The manager network for this code's input planes."""
+    return ManagerNet(len(CHANNELS), width, FIT_CHANNELS)
+
+
 def manager_from_state(saved: Any, path: Path) -> LoadedManager:
     """A LoadedManager from a checkpoint's contents; CheckpointError naming `path` when they do not fit."""
     if not isinstance(saved, dict) or not {"model", "train_config", "channels"} <= set(saved) \
@@ -54,7 +59,7 @@ def manager_from_state(saved: Any, path: Path) -> LoadedManager:
         raise CheckpointError(f"manager checkpoint {path} was trained on input planes {tuple(saved['channels'])}, "
                               f"this code builds {CHANNELS}: retrain it")
     train = saved["train_config"]
-    net = ManagerNet(len(CHANNELS), int(train["width"]))
+    net = manager_net(int(train["width"]))
     try:
         net.load_state_dict({name: tensor.float() if tensor.is_floating_point() else tensor
                              for name, tensor in saved["model"].items()})

@@ -25,6 +25,7 @@ from packing_planner.geometry.landing import landing_height_map, legal_mask
 from packing_planner.learning.student_inputs import canvas, working_shape
 
 CHANNELS = ("box", "front", "rear", "left", "right", "top", "bottom", "fit", "fit_turned")
+FIT_CHANNELS = (CHANNELS.index("fit"), CHANNELS.index("fit_turned"))
 FIT_CLIP = 4.0  # added volume / object volume above this reads as "no fit"
 BOTTOM_QUANTUM = 0.002  # m: bottoms floored to this step (few levels keep Eq. 1 fast; lower is conservative)
 _TOP, _BOTTOM = 4, 5  # PRINCIPAL_VIEW_NAMES slots

@@ -10,6 +10,8 @@ the largest objects is learnable. Empty slots score -inf.
 """
 from __future__ import annotations
 
+from typing import Sequence
+
 import torch
 from torch import nn
 from torch.nn import functional as F
@@ -34,9 +36,12 @@ class _BasicBlock(nn.Module):
 
 
 class ManagerNet(nn.Module):
-    """(N, K, C, H, W) candidate planes, (N, K) slot ranks in [0, 1], (N, K) bool valid -> (N, K) scores."""
+    """(N, K, C, H, W) candidate planes, (N, K) slot ranks in [0, 1], (N, K) bool valid -> (N, K) scores.
 
-    def __init__(self, in_channels: int, width: int = 16) -> None:
+    fit_channels: the input channels holding fit maps (their minimum goes to the head).
+    """
+
+    def __init__(self, in_channels: int, width: int = 16, fit_channels: Sequence[int] = ()) -> None:
         super().__init__()
         widths = [width, 2 * width, 4 * width, 8 * width]
         self.stem = nn.Sequential(nn.Conv2d(in_channels, width, 3, 2, 1, bias=False), nn.BatchNorm2d(width),
@@ -47,14 +52,18 @@ class ManagerNet(nn.Module):
             layers += [_BasicBlock(previous, channels, stride), _BasicBlock(channels, channels, 1)]
             previous = channels
         self.encoder = nn.Sequential(*layers)
-        self.head = nn.Sequential(nn.Linear(widths[-1] + 1, 64), nn.ReLU(inplace=True), nn.Linear(64, 32),
-                                  nn.ReLU(inplace=True), nn.Linear(32, 1))
+        self.head = nn.Sequential(nn.Linear(2 * widths[-1] + len(fit_channels) + 1, 64), nn.ReLU(inplace=True),
+                                  nn.Linear(64, 32), nn.ReLU(inplace=True), nn.Linear(32, 1))
+        self.fit_channels = list(fit_channels)
 
     def forward(self, planes: torch.Tensor, rank: torch.Tensor, valid: torch.Tensor) -> torch.Tensor:
         batch, slots = planes.shape[:2]
         flat = planes[valid]  # only real candidates go through the encoder
-        features = self.encoder(self.stem(flat)).mean(dim=(-2, -1))
-        scores = self.head(torch.cat([features.float(), rank[valid].unsqueeze(1).float()], dim=1))[:, 0]
+        encoded = self.encoder(self.stem(flat))
+        best_fit = flat[:, self.fit_channels].amin(dim=(-2, -1)).float()
+        features = [encoded.mean(dim=(-2, -1)).float(), encoded.amax(dim=(-2, -1)).float(), best_fit,
+                    rank[valid].unsqueeze(1).float()]
+        scores = self.head(torch.cat(features, dim=1))[:, 0]
         out = torch.full((batch, slots), -torch.inf, dtype=scores.dtype, device=scores.device)
         out[valid] = scores
         return out

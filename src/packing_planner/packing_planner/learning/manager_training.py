@@ -32,7 +32,7 @@ from packing_sim.simulator import PackingSimulator
 from packing_planner.evaluation.cases import prepare_case
 from packing_planner.evaluation.episode import PolicyPlacer, case_heightmaps, run_episode
 from packing_planner.learning.distillation import split_states
-from packing_planner.learning.learned_sequence import LearnedSequence, LoadedManager
+from packing_planner.learning.learned_sequence import LearnedSequence, LoadedManager, manager_net
 from packing_planner.learning.manager_data import LabelledSequenceStates, ManagerSample
 from packing_planner.learning.manager_inputs import CHANNELS
 from packing_planner.learning.manager_net import ManagerNet
@@ -60,14 +60,14 @@ class TrainManagerConfig:
     temperature: float = 0.05  # softness of the teacher's distribution (its scores: minus a volume ratio)
     learning_rate: float = 1e-3
     batch_states: int = 16
-    steps: int = 2000
+    steps: int = 1200
     log_every: int = 100
     checkpoint_minutes: float = 5.0
     validation_cases: int = 6  # labelled training cases held out for the loss and agreement
     validation_episodes: int = 2  # sp+hm episodes on fixed validation cases (0: none)
     validation_set: str = "hard"  # difficulty of their objects
     validation_items: int = 50
-    episode_every: int = 500  # steps between validation episodes
+    episode_every: int = 400  # steps between validation episodes
 
 
 def batch_tensors(samples: Sequence[ManagerSample]) -> tuple[torch.Tensor, ...]:
@@ -152,8 +152,7 @@ def train_manager(
     episodes = _ValidationEpisodes.prepare(train, config, models) if train.validation_episodes > 0 else None
     torch.manual_seed(train.seed)
     checkpoint = out / CHECKPOINT_NAME
-    run = TrainingRun.start(ManagerNet(len(CHANNELS), train.width), train.learning_rate, train.seed, checkpoint,
-                            resume)
+    run = TrainingRun.start(manager_net(train.width), train.learning_rate, train.seed, checkpoint, resume)
     net, optimizer, rng, bf16, step, rows = run.net, run.optimizer, run.rng, run.bf16, run.step, run.rows
     last_save = time.monotonic()
     start = time.monotonic() - (rows[-1]["seconds"] if rows else 0.0)
