@@ -9,11 +9,11 @@ factor: 4                   # working resolution = box resolution / factor (50 x
 temperature: 0.05           # softness of the teacher's distribution (its scores: minus a volume ratio)
 learning_rate: 0.001        # Adam
 batch_states: 16
-steps: 1200
+steps: 3000
 log_every: 100
 checkpoint_minutes: 5.0
 validation_cases: 6         # labelled training cases held out for loss and agreement
 validation_episodes: 2      # sp+hm episodes on fixed training-stream validation cases (0: none)
 validation_set: hard
 validation_items: 50
-episode_every: 400          # steps between validation episodes
+episode_every: 600          # steps between validation episodes

@@ -175,3 +175,13 @@ def test_benchmark_shards_of_a_learned_method_carry_its_checkpoint_digest(labell
                   manager_checkpoint=tiny_checkpoint)
     names = sorted(p.name for p in tmp_path.glob("*/case*.json"))
     assert names == ["case0000-bbox-hm.json", f"case0000-sp-hm@{file_digest(tiny_checkpoint)[:12]}.json"]
+
+
+def test_the_shipped_manager_checkpoint_loads_and_is_small():
+    from packing_planner.learning.learned_sequence import load_manager
+    from packing_planner.policies.methods import SEQUENCES
+
+    shipped = SEQUENCES["sp"].shipped
+    assert shipped.stat().st_size < 25e6
+    manager = load_manager(shipped)
+    assert manager.factor == 4 and manager.resolution == 200

@@ -60,14 +60,14 @@ class TrainManagerConfig:
     temperature: float = 0.05  # softness of the teacher's distribution (its scores: minus a volume ratio)
     learning_rate: float = 1e-3
     batch_states: int = 16
-    steps: int = 1200
+    steps: int = 3000
     log_every: int = 100
     checkpoint_minutes: float = 5.0
     validation_cases: int = 6  # labelled training cases held out for the loss and agreement
     validation_episodes: int = 2  # sp+hm episodes on fixed validation cases (0: none)
     validation_set: str = "hard"  # difficulty of their objects
     validation_items: int = 50
-    episode_every: int = 400  # steps between validation episodes
+    episode_every: int = 600  # steps between validation episodes
 
 
 def batch_tensors(samples: Sequence[ManagerSample]) -> tuple[torch.Tensor, ...]:
