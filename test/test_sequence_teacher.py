@@ -58,7 +58,8 @@ def test_added_volume_is_the_heightmap_sum_difference(model_factory):
     top = choice.z + choice.heightmaps.top.max()
     corner = choice.row - choice.heightmaps.top.shape[0] // 2, choice.col - choice.heightmaps.top.shape[1] // 2
     after = heightmap.copy()
-    window = after[corner[0]:corner[0] + choice.heightmaps.top.shape[0], corner[1]:corner[1] + choice.heightmaps.top.shape[1]]
+    rows, cols = choice.heightmaps.top.shape
+    window = after[corner[0]:corner[0] + rows, corner[1]:corner[1] + cols]
     window[...] = np.maximum(window, top)  # a cuboid: flat top over its whole footprint
     expected = float(after.sum() - heightmap.sum()) * CONFIG.box.pixel_size**2
     assert added_volume(heightmap, choice, CONFIG.box.pixel_size) == pytest.approx(expected, rel=1e-5)

@@ -335,13 +335,14 @@ def build_parser() -> argparse.ArgumentParser:
     _add_common(p)
     p.set_defaults(func=cmd_benchmark)
 
-    p = sub.add_parser("label", help="label states with a teacher: a physics placement teacher (worker labels) or a sequence teacher "
-                            "(manager labels); training cases, resumable")
+    p = sub.add_parser("label", help="label states with a teacher: a physics placement teacher (worker labels) "
+                                     "or a sequence teacher (manager labels); training cases, resumable")
     p.add_argument("--set", default="hard", choices=("easy", "hard", "all"))
     p.add_argument("--cases", type=int, default=100, help="training cases (seeds SEED.. of the training stream)")
     p.add_argument("--items", type=int, default=50)
     p.add_argument("--seed", type=int, default=0)
-    p.add_argument("--teacher", default="bbox+hm-settled", help="SEQUENCE+PLACEMENT: PLACEMENT hm-check/hm-settled (worker) or SEQUENCE bestfit (manager)")
+    p.add_argument("--teacher", default="bbox+hm-settled",
+                   help="SEQUENCE+PLACEMENT: PLACEMENT hm-check/hm-settled (worker) or SEQUENCE bestfit (manager)")
     p.add_argument("--out", default="out/labels", metavar="DIR", help="shard folder; a rerun skips finished cases")
     _add_common(p)
     p.set_defaults(func=cmd_label)

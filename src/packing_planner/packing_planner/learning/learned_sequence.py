@@ -102,7 +102,8 @@ class LearnedSequence:
         for instance, views in slots:
             if instance.instance_id not in self._objects:
                 self._objects[instance.instance_id] = view_planes(views, box, factor)
-            planes.append(assemble(state_planes(box_heightmap, views, box, factor), self._objects[instance.instance_id]))
+            state = state_planes(box_heightmap, views, box, factor)
+            planes.append(assemble(state, self._objects[instance.instance_id]))
         tensor = torch.from_numpy(np.stack(planes)[None])
         rank = torch.from_numpy(slot_ranks(len(slots), self._config.top_k)[None])
         valid = torch.ones((1, len(slots)), dtype=torch.bool)

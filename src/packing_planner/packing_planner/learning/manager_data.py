@@ -115,5 +115,6 @@ class LabelledSequenceStates:
             if planes is None:
                 planes = np.zeros((slots, len(CHANNELS), *state.shape[1:]), np.float16)
             planes[k] = assemble(state, objects)
-        return ManagerSample(planes, slot_ranks(slots, self.config.top_k), valid, teacher_target(a["score"][i], self.temperature),
+        target = teacher_target(a["score"][i], self.temperature)
+        return ManagerSample(planes, slot_ranks(slots, self.config.top_k), valid, target,
                              int(a["case_seed"]))

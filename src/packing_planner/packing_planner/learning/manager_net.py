@@ -1,12 +1,15 @@
 """The learned manager's network: a narrow ResNet-18 encoder per candidate and three FC layers.
 
 Each of the top-K candidate objects is one image (manager_inputs.CHANNELS at
-the working resolution); the encoder (ResNet-18's 2-2-2-2 basic blocks at
-widths w, 2w, 4w, 8w, a 3x3 stride-2 stem in place of the 7x7 one and its
-max pool since the images are small, global average pooling) and the head (three fully connected layers) are shared by the
-slots, so every slot is scored alike. The head also sees the slot's rank by
-bounding-box volume (0 the largest, 1 the K-th): a teacher that scores only
-the largest objects is learnable. Empty slots score -inf.
+the working resolution). The encoder (ResNet-18's 2-2-2-2 basic blocks at
+widths w, 2w, 4w, 8w; a 3x3 stride-2 stem in place of the 7x7 one and its
+max pool, since the images are small) and the head (three fully connected
+layers) are shared by the slots, so every slot is scored alike. The encoder's
+features are pooled by average and by maximum (a good fit anywhere in the box
+must show; averaging dilutes it); the head also sees the best (lowest) value
+of each fit map and the slot's rank by bounding-box volume (0 the largest, 1
+the K-th), so a teacher that scores only the largest objects is learnable.
+Empty slots score -inf.
 """
 from __future__ import annotations
 
