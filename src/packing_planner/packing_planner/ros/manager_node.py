@@ -13,10 +13,10 @@ Topics
   /packing/markers             visualization_msgs/MarkerArray, box and packed objects (transient local)
 Parameters
   config_file and every PackingConfig field (see packing_sim.ros_config); sequence_policy
-  (bbox | volume | random, or a learned one); method (used when a request names none);
+  (bbox | volume | random | bestfit, or the learned sp); method (used when a request names none);
   call_timeout (s, per placement or physics call); reset_timeout (s, scene reset: preprocesses
   meshes on a cold cache); manager_checkpoint (the checkpoint of a learned sequence_policy, read
-  once at start; empty for a heuristic).
+  once at start; empty: a heuristic, or for sp the shipped packing_planner/checkpoints/manager.pt).
 Poses are box-frame poses (origin at the inner bottom corner, z up) of each object's
 canonical origin.
 """
