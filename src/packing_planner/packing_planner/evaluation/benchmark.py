@@ -34,14 +34,7 @@ from packing_planner.evaluation.cases import prepare_case
 from packing_planner.evaluation.episode import PolicyPlacer, case_heightmaps, run_episode
 from packing_planner.evaluation.shards import ShardStore, shard_inputs
 from packing_planner.evaluation.statistics import paired_differences, summarize
-from packing_planner.policies.methods import (
-    PLACEMENTS,
-    SEQUENCES,
-    PolicyKind,
-    make_method,
-    method_factories,
-    method_parts,
-)
+from packing_planner.policies.methods import PLACEMENTS, SEQUENCES, make_method, method_factories, method_parts
 from packing_sim.mesh_cache import file_digest
 
 WORKER_START_METHOD = "spawn"  # see the module docstring
@@ -110,17 +103,7 @@ def method_checkpoints(method: str, manager_checkpoint: str | Path | None, worke
                        ) -> tuple[str | Path | None, str | Path | None]:
     """(sequence, placement) checkpoints of a method: each one only where that policy is learned."""
     sequence, placement = method_parts(method)
-    return (_checkpoint_of(SEQUENCES[sequence], manager_checkpoint),
-            _checkpoint_of(PLACEMENTS[placement], worker_checkpoint))
-
-
-def _checkpoint_of(kind: PolicyKind, given: str | Path | None) -> str | Path | None:
-    """None for a heuristic; for a learned policy the given checkpoint, else the shipped one when there is one."""
-    if kind.load is None:
-        return None
-    if given is None and kind.shipped is not None and kind.shipped.is_file():
-        return kind.shipped
-    return given
+    return SEQUENCES[sequence].checkpoint(manager_checkpoint), PLACEMENTS[placement].checkpoint(worker_checkpoint)
 
 
 def check_methods(methods: Sequence[str], baseline: str | None = None) -> None:
@@ -162,9 +145,9 @@ def run_benchmark(
     `manager_checkpoint` the learned sequence policy's (methods starting with `sp`).
     """
     check_methods(methods, baseline)
-    for method in methods:  # a learned method without its checkpoint fails here, before any work
-        method_factories(method, *method_checkpoints(method, manager_checkpoint, worker_checkpoint))
     learned = {method: method_checkpoints(method, manager_checkpoint, worker_checkpoint) for method in methods}
+    for method, checkpoints in learned.items():  # a learned method without its checkpoint fails here, before any work
+        method_factories(method, *checkpoints)
     manager_checkpoint = next((m for m, _ in learned.values() if m is not None), manager_checkpoint)
     worker_checkpoint = next((w for _, w in learned.values() if w is not None), worker_checkpoint)
     versions = {method: "-".join(file_digest(c)[:12] for c in checkpoints if c is not None)

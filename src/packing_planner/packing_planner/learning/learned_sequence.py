@@ -48,8 +48,9 @@ def manager_net(width: int) -> ManagerNet:
     return ManagerNet(len(CHANNELS), width, FIT_CHANNELS)
 
 
-def manager_from_state(saved: Any, path: Path) -> LoadedManager:
-    """A LoadedManager from a checkpoint's contents; CheckpointError naming `path` when they do not fit."""
+def load_manager(path: Path) -> LoadedManager:
+    """Read a manager checkpoint (training checkpoint or the committed fp16 one); CheckpointError naming the file."""
+    saved: Any = read_checkpoint(path, "manager")
     if not isinstance(saved, dict) or not {"model", "train_config", "channels"} <= set(saved) \
             or saved.get("role") != "manager":
         raise CheckpointError(f"manager checkpoint {path} is not a sequence-manager checkpoint "
@@ -69,12 +70,6 @@ def manager_from_state(saved: Any, path: Path) -> LoadedManager:
     bf16 = bf16_supported()
     net = net.eval().to(memory_format=torch.channels_last) if bf16 else net.eval()
     return LoadedManager(net, int(train["factor"]), bf16, Path(path), int(saved.get("box_resolution", 200)))
-
-
-def load_manager(path: Path) -> LoadedManager:
-    """Read a manager checkpoint (training checkpoint or the committed fp16 one); CheckpointError naming the file."""
-    saved: Any = read_checkpoint(path, "manager")
-    return manager_from_state(saved, Path(path))
 
 
 class LearnedSequence:

@@ -41,7 +41,7 @@ def slot_ranks(slots: int, top_k: int) -> np.ndarray:
 
 
 def teacher_target(scores: np.ndarray, temperature: float) -> np.ndarray:
-    """softmax(score / temperature) over the finite scores, 0 elsewhere (uniform when none is finite)."""
+    """softmax(score / temperature) over the finite scores, 0 elsewhere (all 0 when none is finite)."""
     finite = np.isfinite(scores)
     target = np.zeros(scores.shape, np.float32)
     if not finite.any():

@@ -82,11 +82,16 @@ def batch_tensors(samples: Sequence[ManagerSample]) -> tuple[torch.Tensor, ...]:
     return tuple(torch.from_numpy(a) for a in (planes, rank, valid, target))
 
 
+def _cross_entropy(scores: torch.Tensor, target: torch.Tensor) -> torch.Tensor:
+    """Mean over states of the cross-entropy between the teacher's slot distribution and softmax(scores)."""
+    log_p = torch.log_softmax(scores.float(), dim=1)
+    return -(torch.where(target > 0, target * log_p, torch.zeros_like(log_p))).sum(dim=1).mean()
+
+
 def manager_loss(net: ManagerNet, samples: Sequence[ManagerSample]) -> torch.Tensor:
     """Mean cross-entropy between the teacher's slot distribution and the network's."""
     planes, rank, valid, target = batch_tensors(samples)
-    log_p = torch.log_softmax(net(planes, rank, valid).float(), dim=1)
-    return -(torch.where(target > 0, target * log_p, torch.zeros_like(log_p))).sum(dim=1).mean()
+    return _cross_entropy(net(planes, rank, valid), target)
 
 
 def evaluate(net: ManagerNet, samples: Sequence[ManagerSample], chunk: int = 32) -> tuple[float, float]:
@@ -97,7 +102,7 @@ def evaluate(net: ManagerNet, samples: Sequence[ManagerSample], chunk: int = 32)
             part = samples[first : first + chunk]
             planes, rank, valid, target = batch_tensors(part)
             scores = net(planes, rank, valid)
-            losses.append(float(manager_loss(net, part)) * len(part))
+            losses.append(float(_cross_entropy(scores, target)) * len(part))
             hits += (scores.argmax(dim=1) == target.argmax(dim=1)).tolist()
     return sum(losses) / len(samples), float(np.mean(hits))
 

@@ -51,6 +51,14 @@ class PolicyKind(Generic[P]):
     teacher: bool = False  # a sequence teacher: keeps per-object scores a manager is distilled from
     shipped: Path | None = None  # the committed checkpoint a learned policy loads when given none
 
+    def checkpoint(self, given: str | Path | None) -> str | Path | None:
+        """What a policy of this kind loads: nothing for a heuristic; the given file, else the shipped one."""
+        if self.load is None:
+            return None
+        if given:
+            return given
+        return self.shipped if self.shipped is not None and self.shipped.is_file() else None
+
 
 def _learned(module: str, function: str) -> Callable[..., Any]:
     """A function of packing_planner.learning.MODULE, imported (with torch) only when called.
@@ -114,10 +122,10 @@ class PolicyFactory(Generic[P]):
                 f"{role} policy {name!r} is a heuristic and takes no checkpoint (got {str(checkpoint)!r}); "
                 f"leave the checkpoint empty or choose a learned {role} policy"
             )
-        if kind.load is not None and not checkpoint:
-            if kind.shipped is None or not kind.shipped.is_file():
+        if kind.load is not None:
+            checkpoint = kind.checkpoint(checkpoint)
+            if not checkpoint:
                 raise CheckpointError(f"{role} policy {name!r} is learned: give the checkpoint file to load it from")
-            checkpoint = kind.shipped
         self.role, self.name, self.kind = role, name, kind
         self.checkpoint = Path(checkpoint) if checkpoint else None
         self._model: Any = None
