@@ -55,4 +55,11 @@ cases:
   scale_min: 0.8
   scale_max: 1.2
   test_fraction: 0.3
+limits:  # what one request may ask for; larger requests are refused with a message
+  max_items: 200
+  min_scale: 0.01
+  max_scale: 10.0
+  max_mesh_file_mb: 64.0
+  max_mesh_faces: 1000000
+  max_image_pixels: 1000000
 top_k: 20

@@ -172,3 +172,22 @@ def box_models(folder, config, extents=((0.10, 0.08, 0.05), (0.06, 0.06, 0.06), 
     for i, size in enumerate(extents):
         trimesh.creation.box(extents=size).export(folder / f"box{i}.stl")
     return load_set(config, "all", folder, progress=False)[1]
+
+
+@pytest.fixture(scope="module")
+def mesh_paths(tmp_path_factory) -> list[str]:
+    """The ROS tests' small meshes (see ros_suite.SHAPES)."""
+    from ros_suite import write_meshes
+
+    return write_meshes(tmp_path_factory.mktemp("ros-meshes"))
+
+
+@pytest.fixture(scope="module")
+def suite(mesh_paths):
+    """A node suite on its own ROS domain for one test module; its nodes must stop cleanly."""
+    from ros_suite import NODE_PARAMETERS, domain_id, start_suite, stop_suite
+
+    running = start_suite(domain_id(0), mesh_paths, NODE_PARAMETERS)
+    yield running
+    codes = stop_suite(running)
+    assert codes == {"sim_node": 0, "worker_node": 0, "manager_node": 0}, running.logs()

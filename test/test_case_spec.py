@@ -8,7 +8,7 @@ import pytest
 import trimesh
 
 from packing_sim.case_spec import CaseSpec, CaseSpecError, build_case, check_case_spec, physics_ready
-from packing_sim.config import CaseConfig, PoolConfig
+from packing_sim.config import CaseConfig, LimitsConfig, PoolConfig
 from packing_planner.settings import PackingConfig
 
 CONFIG = PackingConfig()
@@ -58,9 +58,25 @@ def test_a_missing_or_broken_file_is_reported_by_name_and_the_rest_go_on(mesh_fi
     missing = tmp_path / "nowhere.stl"
     instances, errors = build_case(CONFIG, CaseSpec(mesh_paths=(mesh_files[0], str(missing), str(broken))))
     assert [i.model.name for i in instances] == ["user/brick"]
-    assert len(errors) == 2
-    assert any(str(missing) in error for error in errors)
-    assert any(str(broken) in error for error in errors)
+    assert [error.name for error in errors] == [str(missing), str(broken)]
+    assert "cannot read the file" in str(errors[0]) and str(missing) in str(errors[0])
+    assert str(broken) in str(errors[1])
+
+
+def test_oversized_specs_and_files_are_refused_with_the_limit_named(mesh_files, tmp_path):
+    limits = LimitsConfig(max_items=10, max_mesh_file_mb=0.0001)
+    config = PackingConfig(limits=limits)
+    for spec in (CaseSpec(items=11), CaseSpec(mesh_paths=tuple(mesh_files) * 4)):
+        with pytest.raises(CaseSpecError, match="the limit is 10 .limits.max_items."):
+            build_case(config, spec)
+    with pytest.raises(CaseSpecError, match="limited to 0.0001 MB .limits.max_mesh_file_mb."):
+        build_case(config, CaseSpec(mesh_paths=(mesh_files[0],)))
+    with pytest.raises(CaseSpecError, match="triangles; the limit is 4 .limits.max_mesh_faces."):
+        build_case(PackingConfig(limits=LimitsConfig(max_mesh_faces=4)), CaseSpec(mesh_paths=(mesh_files[0],)))
+    text = tmp_path / "notes.txt"
+    text.write_text("v 0 0 0\n")
+    with pytest.raises(CaseSpecError, match="is not a mesh file: expected one of .obj, .stl"):
+        build_case(CONFIG, CaseSpec(mesh_paths=(str(text),)))
 
 
 def test_no_usable_mesh_file_raises_naming_them(tmp_path):

@@ -16,7 +16,9 @@ from conftest import AnalyticSimulator, RecordingPolicy, shape_case
 from packing_planner.geometry.box_heightmap import place_on_heightmap
 from packing_planner.evaluation.cases import load_set, physics_ready
 from packing_planner.cli import main
-from packing_planner.evaluation.episode import PlacementDecision, PolicyPlacer, StepAction, case_heightmaps, run_episode
+from packing_planner.evaluation.episode import (
+    EpisodeInterrupted, PlacementDecision, PolicyPlacer, StepAction, case_heightmaps, run_episode,
+)
 from packing_planner.evaluation.metrics import pyramidality
 from packing_planner.evaluation.rewards import StepReward, state_objective
 from packing_planner.policies.base import SequencePolicyError
@@ -241,6 +243,32 @@ def test_a_failing_placement_does_not_lose_the_rest_of_the_plan(small_case):
     assert plan.metrics.packed >= 9
 
 
+@pytest.mark.parametrize("failed", [True, False])
+def test_an_interrupted_episode_keeps_its_placements_and_skips_the_rest_with_the_reason(small_case, failed):
+    sequence, policy = make_method("bbox-hm", CONFIG)
+    heightmaps, _ = case_heightmaps(small_case, CONFIG)
+    legal = PolicyPlacer(policy, heightmaps, BOX.pixel_size)
+    decided = []
+
+    class DyingPlacer:
+        def decide(self, box_heightmap, instance):
+            if len(decided) == 3:
+                raise EpisodeInterrupted("worker_node did not answer", failed=failed)
+            decided.append(instance.instance_id)
+            return legal.decide(box_heightmap, instance)
+
+    plan = PackingPlan("bbox-hm", "all", 3, len(small_case))
+    with PackingSimulator(BOX, CONFIG.sim) as simulator:
+        simulator.reset()
+        run_episode(small_case, sequence, DyingPlacer(), simulator, CONFIG, plan)
+    assert [p.object_id for p in plan.placements] == decided
+    assert plan.interrupted == ("worker_node did not answer" if failed else "")
+    skipped = {s["object_id"]: s["reason"] for s in plan.skipped}
+    assert set(skipped) == {i.instance_id for i in small_case} - set(decided)
+    assert set(skipped.values()) == {"worker_node did not answer"}
+    assert plan.metrics.packed == sum(p.inside_box for p in plan.placements)
+
+
 def test_a_placement_over_the_lid_leaves_that_object_out_and_goes_on(small_case):
     sequence, policy = make_method("bbox-hm", CONFIG)
     heightmaps, _ = case_heightmaps(small_case, CONFIG)
@@ -258,7 +286,7 @@ def test_a_placement_over_the_lid_leaves_that_object_out_and_goes_on(small_case)
     with PackingSimulator(BOX, CONFIG.sim) as simulator:
         simulator.reset()
         run_episode(small_case, sequence, LidBlindPlacer(), simulator, CONFIG, plan)
-    assert {"object_id": sticking_out, "reason": "placement over the lid"} in plan.skipped
+    assert {"object_id": sticking_out, "name": "user/can", "reason": "placement over the lid"} in plan.skipped
     assert sticking_out in plan.unpacked
     assert sticking_out not in [p.object_id for p in plan.placements]
     assert plan.metrics.packed >= 9
@@ -556,12 +584,13 @@ def test_a_dead_node_ends_the_episode_but_a_refused_placement_only_skips_it(shap
     from packing_msgs.msg import ObjectViews
     from packing_msgs.srv import ApplyPlacement
 
-    from packing_planner.ros.remote import RemoteCallError, RemoteSimulator
+    from packing_planner.ros.remote import Cancellation, RemoteCallError, RemoteSimulator
 
     class Caller:
         """A ServiceCaller stand-in: sim_node refuses each placement, and stops answering at object 7."""
 
-        def call(self, request):
+        def call(self, request, cancellation):
+            assert request.scene_id == "scene-1"
             if request.placement.object_id == 7:
                 raise RemoteCallError("sim_node did not answer /packing/apply_placement within 3 s")
             return ApplyPlacement.Response(success=False, message="apply_placement: broken mesh")
@@ -570,9 +599,10 @@ def test_a_dead_node_ends_the_episode_but_a_refused_placement_only_skips_it(shap
     sequence, policy = make_method("bbox-hm", SEAM_CONFIG)
     catalog = {o.instance_id: ObjectViews(object_id=o.instance_id, name=o.model.name, mesh_path=o.model.mesh_path,
                                           scale=o.scale) for o in case}
-    simulator = RemoteSimulator(Caller(), np.zeros(BOX.shape, np.float32), catalog)
+    simulator = RemoteSimulator(Caller(), np.zeros(BOX.shape, np.float32), catalog, "scene-1", Cancellation())
     plan = PackingPlan("bbox-hm", "shapes", 0, len(case))
-    with pytest.raises(RemoteCallError, match="sim_node did not answer"):
-        run_episode(case, sequence, PolicyPlacer(policy, heightmaps, BOX.pixel_size), simulator, SEAM_CONFIG, plan)
+    run_episode(case, sequence, PolicyPlacer(policy, heightmaps, BOX.pixel_size), simulator, SEAM_CONFIG, plan)
+    assert plan.interrupted.startswith("sim_node did not answer")
+    assert any(s["object_id"] == 7 and s["reason"].startswith("sim_node did not answer") for s in plan.skipped)
     refused = [s for s in plan.skipped if s["reason"].startswith("simulation failed")]
     assert refused and refused[0]["reason"] == "simulation failed: sim_node: apply_placement: broken mesh"

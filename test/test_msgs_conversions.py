@@ -417,7 +417,17 @@ def test_plan_fills_the_plan_packing_response():
     assert "packed 2 of 3" in response.message and "no feasible pose" in response.message
     assert [p.object_id for p in response.placements] == [3, 1]
     assert list(response.unpacked) == [2]
+    assert [(s.object_id, s.name, s.reason) for s in response.skipped] == [(2, "", "no feasible pose")]
     assert msg_to_metrics(response.metrics) == example_plan().metrics
+
+
+def test_an_interrupted_plan_fails_and_keeps_its_placements():
+    plan = example_plan()
+    plan.interrupted = "worker_node did not answer packing/plan_placement within 3 s"
+    response = plan_to_response(plan)
+    assert not response.success
+    assert response.message.startswith("worker_node did not answer") and "packed 2 of 3" in response.message
+    assert [p.object_id for p in response.placements] == [3, 1]
 
 
 def test_plan_without_metrics_is_rejected():
@@ -428,7 +438,7 @@ def test_plan_without_metrics_is_rejected():
 def test_response_to_dict_is_yaml_ready():
     text = yaml.safe_dump(response_to_dict(plan_to_response(example_plan())), sort_keys=False)
     loaded = yaml.safe_load(text)
-    assert list(loaded) == ["success", "message", "placements", "metrics", "unpacked"]
+    assert list(loaded) == ["success", "message", "placements", "metrics", "unpacked", "skipped"]
     assert loaded["placements"][0]["pose"]["position"] == {"x": 0.1, "y": 0.2, "z": 0.05}
     assert loaded["metrics"]["packed"] == 2 and loaded["unpacked"] == [2]
 

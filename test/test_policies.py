@@ -22,6 +22,7 @@ from packing_planner.geometry.orientations import orientation_set
 from packing_planner.policies.base import PackingState
 from packing_planner.policies.placement import (
     HeightmapMinimization,
+    ObjectiveGreedyHM,
     PackItPlacement,
     RandomLegalPlacement,
     RandomPlacement,
@@ -144,6 +145,35 @@ def test_hm_choice_minimises_the_brute_force_heightmap_sum(tie_break):
         assert key in scores, "HM chose an illegal placement"
         assert scores[key] <= min(scores.values()) + 1e-4
         assert choice.z == pytest.approx(heights[key], abs=1e-7)
+
+
+def test_hm_j_maximises_the_geometric_objective_after_placement_by_brute_force():
+    """alpha C + beta P after placement, with C from the highest point and P from the heightmap sum."""
+    rng = np.random.default_rng(3)
+    weights = PackingConfig().objective
+    policy = ObjectiveGreedyHM(SMALL_BOX, HeuristicConfig(hm_resolution=50, hm_tie_break=0.0), weights)
+    hm = HeightmapMinimization(SMALL_BOX, HeuristicConfig(hm_resolution=50, hm_tie_break=0.0))
+    area = SMALL_BOX.length * SMALL_BOX.width
+    pixel_area = area / (SMALL_BOX.shape[0] * SMALL_BOX.shape[1])
+    differs = 0
+    for _ in range(4):
+        box_heightmap = np.zeros(SMALL_BOX.shape, np.float32)
+        for _ in range(5):
+            row, col = rng.integers(0, 45, size=2)
+            height, width = rng.integers(3, 20, size=2)
+            box_heightmap[row : row + height, col : col + width] = rng.uniform(0, 0.015)
+        objects = [random_object(rng, index) for index in range(3)]
+        sums, heights = brute_force_hm_scores(box_heightmap, objects, SMALL_BOX, 0.0)
+        top = float(box_heightmap.max())
+        value = {key: weights.alpha / (area * max(top, heights[key] + objects[key[0]].height))
+                 + weights.beta / (sums[key] * pixel_area) for key in sums}
+        choice = policy.choose(box_heightmap, objects)
+        index = next(k for k, oriented in enumerate(objects) if oriented is choice.heightmaps)
+        key = (index, *footprint_corner(choice.row, choice.col, choice.heightmaps.bottom.shape))
+        assert value[key] >= max(value.values()) - 1e-6
+        plain = hm.choose(box_heightmap, objects)
+        differs += (choice.row, choice.col, choice.heightmaps is plain.heightmaps) != (plain.row, plain.col, True)
+    assert differs  # at least once it is not HM's choice
 
 
 def test_hm_breaks_ties_by_low_top_then_bottom_left():

@@ -1,5 +1,5 @@
 """The ROS node suite as real processes on loopback DDS: plans equal `packing plan`'s, malformed
-requests are answered with success=false and the nodes go on, a dead worker gives an error in time.
+requests are answered with success=false and the nodes go on (faults: test_ros_faults.py).
 
 Each bringup gets its own ROS_DOMAIN_ID; the nodes run this working tree (`python -m`, PYTHONPATH).
 Needs the generated packing_msgs package: run `scripts/build_interfaces.sh .venv` first.
@@ -8,119 +8,28 @@ from __future__ import annotations
 
 import io
 import math
-import os
-import signal
 import sys
-import threading
-import time
 from pathlib import Path
 
 import numpy as np
 import pytest
-import trimesh
 import yaml
 
 pytest.importorskip("packing_msgs", reason="packing_msgs is not built; run scripts/build_interfaces.sh .venv")
 
-from packing_msgs.msg import Placement  # noqa: E402
-from packing_msgs.srv import ApplyPlacement, PlanPacking, PlanPlacement, ResetScene, SelectObject  # noqa: E402
-from rcl_interfaces.srv import GetParameters  # noqa: E402
+from packing_msgs.srv import ApplyPlacement, PlanPacking, PlanPlacement, SelectObject  # noqa: E402
+from rcl_interfaces.srv import GetParameters, ListParameters  # noqa: E402
 
 from packing_msgs_py import heightmap_to_image  # noqa: E402
-from packing_planner.ros.bringup import Bringup  # noqa: E402
 from packing_planner.evaluation.planning import plan_case  # noqa: E402
 from packing_planner.ros.remote import without_views  # noqa: E402
-from packing_planner.ros.client_tools import ClientSession, RosCliError, call_service, echo_topic, spec_request  # noqa: E402
+from packing_planner.ros.client_tools import RosCliError, call_service, echo_topic, spec_request  # noqa: E402
 from packing_sim.case_spec import CaseSpec, build_case  # noqa: E402
 from packing_sim.config import ConfigError  # noqa: E402
 from packing_planner.settings import PackingConfig
 from packing_sim.ros_config import flatten_config, unflatten_config  # noqa: E402
 
-ROOT = Path(__file__).resolve().parents[1]
-SOURCE_PATH = os.pathsep.join(str(ROOT / "src" / package) for package in ("packing_sim", "packing_planner",
-                                                                           "packing_msgs_py"))
-# A small pool (8 pybullet objects, none "easy") so that set requests stay cheap on a cold cache.
-NODE_PARAMETERS = {
-    "pool.sources": "[pybullet]",
-    "pool.pybullet_random_urdfs": "0",
-    "pool.easy_min_bbox_fill": "2.0",
-    "call_timeout": "30.0",
-}
-IN_PROCESS_CONFIG = unflatten_config(
-    {**flatten_config(PackingConfig()), "pool.sources": ["pybullet"], "pool.pybullet_random_urdfs": 0,
-     "pool.easy_min_bbox_fill": 2.0}, PackingConfig)
-SHAPES = {  # name -> mesh, sizes in metres
-    "brick.stl": trimesh.creation.box(extents=(0.12, 0.08, 0.05)),
-    "slab.stl": trimesh.creation.box(extents=(0.16, 0.10, 0.03)),
-    "cube.obj": trimesh.creation.box(extents=(0.07, 0.07, 0.07)),
-    "can.obj": trimesh.creation.cylinder(radius=0.035, height=0.11, sections=24),
-    "puck.stl": trimesh.creation.cylinder(radius=0.05, height=0.04, sections=24),
-    "bar.ply": trimesh.creation.box(extents=(0.18, 0.04, 0.04)),
-}
-BOX_SHAPE = PackingConfig().box.shape
-
-
-def domain_id(offset: int) -> int:
-    """A ROS domain of this test process (1..232 are valid on Linux)."""
-    return 1 + (os.getpid() * 2 + offset) % 232
-
-
-def node_env(domain: int) -> dict[str, str]:
-    env = dict(os.environ)
-    env["PYTHONPATH"] = os.pathsep.join(filter(None, [SOURCE_PATH, env.get("PYTHONPATH")]))
-    env["ROS_DOMAIN_ID"] = str(domain)
-    env["ROS_AUTOMATIC_DISCOVERY_RANGE"] = "LOCALHOST"
-    return env
-
-
-class Suite:
-    """A running bringup with a client session on its domain."""
-
-    def __init__(self, bringup: Bringup, session: ClientSession, domain: int, mesh_paths: list[str]) -> None:
-        self.bringup = bringup
-        self.session = session
-        self.domain = domain
-        self.mesh_paths = mesh_paths
-
-    def call(self, service_type, name: str, request, timeout: float = 120.0):
-        return self.session.call(service_type, name, request, timeout)
-
-    def reset(self, mesh_paths) -> ResetScene.Response:
-        response = self.call(ResetScene, "/packing/reset_scene", ResetScene.Request(mesh_paths=list(mesh_paths)))
-        assert response.success, response.message
-        return response
-
-    def logs(self) -> str:
-        return "\n".join(f"[{name}] {line}" for name, running in self.bringup.processes.items()
-                         for line in running.stderr_tail)
-
-
-def start_suite(domain: int, mesh_paths: list[str], parameters: dict[str, str]) -> Suite:
-    bringup = Bringup(parameters=parameters, env=node_env(domain))
-    bringup.start()
-    try:
-        bringup.wait_ready(timeout=120.0)
-    except BaseException:
-        bringup.stop()
-        raise
-    return Suite(bringup, ClientSession(f"test_client_{os.getpid()}_{domain}", domain_id=domain), domain, mesh_paths)
-
-
-@pytest.fixture(scope="module")
-def mesh_paths(tmp_path_factory) -> list[str]:
-    folder = tmp_path_factory.mktemp("ros-meshes")
-    for name, mesh in SHAPES.items():
-        mesh.export(folder / name)
-    return [str(folder / name) for name in SHAPES]
-
-
-@pytest.fixture(scope="module")
-def suite(mesh_paths):
-    running = start_suite(domain_id(0), mesh_paths, NODE_PARAMETERS)
-    yield running
-    running.session.close()
-    codes = running.bringup.stop()
-    assert codes == {"sim_node": 0, "worker_node": 0, "manager_node": 0}, running.logs()
+from ros_suite import BOX_SHAPE, IN_PROCESS_CONFIG, env_domain, placement, pose_values, tiny_plan, wait_until  # noqa: E402
 
 
 def box_image(heightmap=None, **fields):
@@ -267,12 +176,23 @@ def test_select_object_chooses_among_the_episodes_top_k(tiny_instances):
 # --- the running suite ------------------------------------------------------------------------------
 
 
-def test_nodes_declare_config_fields_as_parameters_with_overrides(suite):
-    request = GetParameters.Request(names=["pool.sources", "box.resolution", "call_timeout"])
-    response = suite.call(GetParameters, "/manager_node/get_parameters", request)
-    sources, resolution, timeout = response.values
+def test_nodes_declare_the_config_fields_they_read_as_parameters_with_overrides(suite):
+    def declared(node: str) -> set[str]:
+        return set(suite.call(ListParameters, f"/{node}/list_parameters", ListParameters.Request()).result.names)
+
+    manager, sim, worker = declared("manager_node"), declared("sim_node"), declared("worker_node")
+    assert {"box.resolution", "call_timeout", "top_k", "limits.max_items"} <= manager
+    assert not any(name.startswith(("pool.", "sim.")) for name in manager)  # sim_node loads objects and steps physics
+    assert {"pool.sources", "sim.time_step", "box.resolution", "limits.max_mesh_file_mb"} <= sim
+    assert not any(name.startswith(("heuristics.", "objective.")) or name == "call_timeout" for name in sim)
+    assert {"heuristics.hm_resolution", "heightmap_cache_mb", "limits.max_scale"} <= worker
+    assert not any(name.startswith(("pool.", "sim.", "cases.")) for name in worker)
+    request = GetParameters.Request(names=["pool.sources", "box.resolution"])
+    sources, resolution = suite.call(GetParameters, "/sim_node/get_parameters", request).values
     assert list(sources.string_array_value) == ["pybullet"]
     assert resolution.integer_value == PackingConfig().box.resolution
+    (timeout,) = suite.call(GetParameters, "/manager_node/get_parameters",
+                            GetParameters.Request(names=["call_timeout"])).values
     assert timeout.double_value == 30.0
 
 
@@ -293,12 +213,12 @@ def test_plan_packing_gives_the_placements_of_the_in_process_plan(suite, method,
     planned = expected.plan.placements
     assert len(planned) >= 4
     assert [m.object_id for m in response.placements] == [p.object_id for p in planned]
-    for placement, msg in zip(planned, response.placements):
-        assert pose_values(msg.pose) == pytest.approx((*placement.position, *placement.quaternion), abs=1e-9)
+    for made, msg in zip(planned, response.placements):
+        assert pose_values(msg.pose) == pytest.approx((*made.position, *made.quaternion), abs=1e-9)
         assert pose_values(msg.settled_pose) == pytest.approx(
-            (*placement.settled_position, *placement.settled_quaternion), abs=1e-9)
+            (*made.settled_position, *made.settled_quaternion), abs=1e-9)
         assert (msg.orientation_index, msg.stable, msg.inside_box) == (
-            placement.orientation_index, placement.stable, placement.inside_box)
+            made.orientation_index, made.stable, made.inside_box)
     assert list(response.unpacked) == expected.plan.unpacked
     assert response.metrics.packed == expected.plan.metrics.packed
 
@@ -484,87 +404,6 @@ def test_fifty_alternating_malformed_and_valid_calls_are_answered_without_a_rest
             answered_valid += 1
     assert answered_valid == 25
     assert suite.bringup.pids() == pids and suite.bringup.exited() is None
-
-
-def test_killing_the_worker_mid_plan_gives_an_error_within_the_timeout(mesh_paths):
-    call_timeout = 3.0
-    running = start_suite(domain_id(1), mesh_paths, {**NODE_PARAMETERS, "call_timeout": str(call_timeout)})
-    try:
-        no_scene = running.call(ApplyPlacement, "/packing/apply_placement",
-                                ApplyPlacement.Request(placement=placement(0, (0.2, 0.2, 0.0))))
-        assert not no_scene.success and "no scene yet" in no_scene.message
-        first_placement = threading.Event()
-        running.session.subscribe("/packing/planned_placements", lambda _: first_placement.set())
-        request = spec_request(PlanPacking, CaseSpec(mesh_paths=tuple(mesh_paths), items=12, seed=0))
-        request.method = "bbox-hm"
-        answered = threading.Event()
-        running.session.wait_for_service(PlanPacking, "/plan_packing", timeout=30.0)
-        future = running.session.client(PlanPacking, "/plan_packing").call_async(request)
-        future.add_done_callback(lambda _: answered.set())
-        assert first_placement.wait(120.0), running.logs()
-        os.kill(running.bringup.pids()["worker_node"], signal.SIGKILL)
-        killed_at = time.monotonic()
-        assert answered.wait(call_timeout + 30.0), "plan_packing hung after the worker died"
-        elapsed = time.monotonic() - killed_at
-        response = future.result()
-        assert not response.success and "worker_node" in response.message, response.message
-        assert elapsed < call_timeout + 5.0
-        wait_until(lambda: running.bringup.exited() is not None)
-        dead = running.bringup.exited()
-        assert dead.spec.name == "worker_node" and dead.process.returncode == -signal.SIGKILL
-        assert "worker_node" in dead.exit_report() and "exited with code -9" in dead.exit_report()
-        still_serving = running.call(ApplyPlacement, "/packing/apply_placement",
-                                     ApplyPlacement.Request(placement=placement(99, (0.2, 0.2, 0.0))))
-        assert not still_serving.success and "not in the current scene" in still_serving.message
-    finally:
-        running.session.close()
-        codes = running.bringup.stop()
-    assert codes["sim_node"] == 0 and codes["manager_node"] == 0, running.logs()
-
-
-# --- helpers ----------------------------------------------------------------------------------------
-
-
-def tiny_plan(suite: Suite) -> PlanPacking.Response:
-    request = spec_request(PlanPacking, CaseSpec(mesh_paths=tuple(suite.mesh_paths[2:4])))
-    request.method = "bbox-hm"
-    return suite.call(PlanPacking, "/plan_packing", request)
-
-
-def placement(object_id: int, position, quaternion=(0.0, 0.0, 0.0, 1.0)) -> Placement:
-    msg = Placement(object_id=object_id)
-    msg.pose.position.x, msg.pose.position.y, msg.pose.position.z = position
-    msg.pose.orientation.x, msg.pose.orientation.y, msg.pose.orientation.z, msg.pose.orientation.w = quaternion
-    return msg
-
-
-def pose_values(pose) -> tuple[float, ...]:
-    return (pose.position.x, pose.position.y, pose.position.z,
-            pose.orientation.x, pose.orientation.y, pose.orientation.z, pose.orientation.w)
-
-
-def wait_until(condition, timeout: float = 20.0) -> None:
-    deadline = time.monotonic() + timeout
-    while not condition():
-        assert time.monotonic() < deadline, "condition not met in time"
-        time.sleep(0.05)
-
-
-class env_domain:
-    """Set ROS_DOMAIN_ID for the CLI helpers that open their own session."""
-
-    def __init__(self, domain: int) -> None:
-        self.domain = domain
-
-    def __enter__(self) -> None:
-        self.previous = os.environ.get("ROS_DOMAIN_ID")
-        os.environ["ROS_DOMAIN_ID"] = str(self.domain)
-
-    def __exit__(self, *exc_info) -> None:
-        if self.previous is None:
-            os.environ.pop("ROS_DOMAIN_ID", None)
-        else:
-            os.environ["ROS_DOMAIN_ID"] = self.previous
 
 
 if __name__ == "__main__":

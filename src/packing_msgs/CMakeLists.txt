@@ -6,6 +6,7 @@ find_package(rosidl_default_generators REQUIRED)
 find_package(std_msgs REQUIRED)
 find_package(geometry_msgs REQUIRED)
 find_package(sensor_msgs REQUIRED)
+find_package(action_msgs REQUIRED)
 
 rosidl_generate_interfaces(${PROJECT_NAME}
   "msg/ObjectViews.msg"
@@ -13,12 +14,15 @@ rosidl_generate_interfaces(${PROJECT_NAME}
   "msg/Placement.msg"
   "msg/PlacementArray.msg"
   "msg/PackingMetrics.msg"
+  "msg/SkippedObject.msg"
   "srv/SelectObject.srv"
   "srv/PlanPlacement.srv"
   "srv/PlanPacking.srv"
   "srv/ResetScene.srv"
   "srv/ApplyPlacement.srv"
-  DEPENDENCIES std_msgs geometry_msgs sensor_msgs
+  "srv/ReleaseScene.srv"
+  "action/Pack.action"
+  DEPENDENCIES std_msgs geometry_msgs sensor_msgs action_msgs
 )
 
 ament_export_dependencies(rosidl_default_runtime)

@@ -24,9 +24,11 @@ VIEW_NAMES = ("front", "rear", "left", "right", "top", "bottom")
 def object_views_to_msg(object_id: int, name: str, mesh_path: str, scale: float, volume: float,
                         size: Sequence[float], views: np.ndarray | None,
                         frame_id: str = "object",
-                        center_of_mass: Sequence[float] = (0.0, 0.0, 0.0)) -> ObjectViews:
+                        center_of_mass: Sequence[float] = (0.0, 0.0, 0.0),
+                        stamp: Stamp = None) -> ObjectViews:
     """An ObjectViews message; `views` is (6, rows, columns) in VIEW_NAMES order, metres, or
-    None for an entry without views; `center_of_mass` of the scaled instance, canonical frame."""
+    None for an entry without views; `center_of_mass` of the scaled instance, canonical frame;
+    the view images carry `stamp`."""
     msg = ObjectViews()
     com = [float(v) for v in center_of_mass]
     if len(com) != 3 or not all(math.isfinite(v) for v in com):
@@ -45,7 +47,7 @@ def object_views_to_msg(object_id: int, name: str, mesh_path: str, scale: float,
         raise MessageValidationError(
             f"views must be an array of shape ({len(VIEW_NAMES)}, rows, columns) in the order "
             f"{', '.join(VIEW_NAMES)}; got shape {view_stack.shape}")
-    msg.views = [heightmap_to_image(view, frame_id) for view in view_stack]
+    msg.views = [heightmap_to_image(view, frame_id, stamp) for view in view_stack]
     return msg
 
 

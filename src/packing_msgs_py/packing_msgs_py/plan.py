@@ -52,7 +52,8 @@ class PackingPlan:
     items: int
     placements: list[PlannedPlacement] = field(default_factory=list)
     unpacked: list[int] = field(default_factory=list)  # instance ids never placed in the box
-    skipped: list[dict[str, Any]] = field(default_factory=list)  # {"object_id", "reason"}
+    skipped: list[dict[str, Any]] = field(default_factory=list)  # {"object_id", "reason"} (and "name")
+    interrupted: str = ""  # why the episode ended early and failed (a node died, a cancel); "" when it did not
     metrics: EpisodeMetrics | None = None
 
     def to_dict(self) -> dict[str, Any]:

@@ -3,6 +3,7 @@ from __future__ import annotations
 
 from typing import Any
 
+from packing_msgs.msg import SkippedObject
 from packing_msgs.srv import PlanPacking
 from packing_msgs_py.plan import PackingPlan
 
@@ -15,7 +16,12 @@ from packing_msgs_py.placements import placement_to_msg
 
 def plan_to_response(plan: PackingPlan,
                      response: PlanPacking.Response | None = None) -> PlanPacking.Response:
-    """Fill `response` (a new one if None) with the plan's placements, metrics and unpacked ids."""
+    """Fill `response` (a new one if None) with the plan's placements, metrics, unpacked and skipped objects.
+
+    Any object with the PlanPacking response's fields will do (the Pack action's
+    result has them too). success is false when the plan was interrupted (a
+    node died, a cancel); the placements made until then are kept.
+    """
     if plan.metrics is None:
         raise MessageValidationError(
             f"plan ({plan.method}, seed {plan.seed}) has no metrics; compute the episode "
@@ -26,9 +32,16 @@ def plan_to_response(plan: PackingPlan,
     response.metrics = metrics_to_msg(plan.metrics)
     response.unpacked = [_checks.uint32(object_id, "unpacked object id")
                          for object_id in plan.unpacked]
-    response.success = True
-    response.message = _summary(plan)
+    response.skipped = [skipped_to_msg(skip) for skip in plan.skipped]
+    response.success = not plan.interrupted
+    response.message = f"{plan.interrupted}; {_summary(plan)}" if plan.interrupted else _summary(plan)
     return response
+
+
+def skipped_to_msg(skip: dict[str, Any]) -> SkippedObject:
+    """A plan's skipped entry ({"object_id", "reason"} and maybe "name") as a SkippedObject."""
+    return SkippedObject(object_id=int(skip.get("object_id", -1)), name=str(skip.get("name", "")),
+                         reason=str(skip.get("reason", "unknown")))
 
 
 def response_to_dict(response: Any, summarize_images: bool = True) -> dict[str, Any]:

@@ -1,7 +1,7 @@
 """`packing`: command-line entry point of the suite.
 
 Subcommands: objects, plan, benchmark, bench-kernels, demo; and for the ROS nodes:
-bringup, call, echo, bench-ros.
+bringup, call, send-goal, echo, bench-ros.
 """
 from __future__ import annotations
 
@@ -232,13 +232,21 @@ def cmd_bringup(args: argparse.Namespace) -> int:
                         ("call_timeout", args.call_timeout)):
         if value is not None:
             parameters[name] = str(value)
-    return run_bringup(args.params, parameters)
+    return run_bringup(args.params, parameters, namespace=args.namespace)
 
 
 def cmd_call(args: argparse.Namespace) -> int:
     from packing_planner.ros.client_tools import call_service
 
-    return call_service(args.service, _case_spec(args), args.method, args.time_budget, args.timeout)
+    return call_service(args.service, _case_spec(args), args.method, args.time_budget, args.timeout,
+                        namespace=args.namespace)
+
+
+def cmd_send_goal(args: argparse.Namespace) -> int:
+    from packing_planner.ros.client_tools import send_goal
+
+    return send_goal(_case_spec(args), args.method, args.time_budget, args.timeout, namespace=args.namespace,
+                     cancel_after=args.cancel_after)
 
 
 def cmd_echo(args: argparse.Namespace) -> int:
@@ -262,6 +270,7 @@ def _add_ros_parsers(sub) -> None:
     p.add_argument("--call-timeout", type=float, help="s, the manager's per-call timeout (default 30)")
     p.add_argument("-p", "--param", action="append", default=[], metavar="NAME:=VALUE",
                    help="ROS parameter for every node, e.g. -p box.resolution:=100 (repeatable)")
+    p.add_argument("--namespace", default="", help="ROS namespace of the whole suite, e.g. /robot2")
     p.set_defaults(func=_ros_errors(cmd_bringup))
 
     def add_case(p: argparse.ArgumentParser, items: int) -> None:
@@ -278,7 +287,16 @@ def _add_ros_parsers(sub) -> None:
     add_case(p, 0)
     p.add_argument("--time-budget", type=float, default=0.0, help="s for the whole plan (0: none)")
     p.add_argument("--timeout", type=float, default=600.0, help="s to wait for the answer")
+    p.add_argument("--namespace", default="", help="the suite's ROS namespace")
     p.set_defaults(func=_ros_errors(cmd_call))
+
+    p = sub.add_parser("send-goal", help="send a pack action goal; print its feedback as it comes, then the result")
+    add_case(p, 0)
+    p.add_argument("--time-budget", type=float, default=0.0, help="s for the whole plan (0: none)")
+    p.add_argument("--timeout", type=float, default=600.0, help="s to wait for the result")
+    p.add_argument("--namespace", default="", help="the suite's ROS namespace")
+    p.add_argument("--cancel-after", type=int, default=0, metavar="N", help="cancel the goal after N placements")
+    p.set_defaults(func=_ros_errors(cmd_send_goal))
 
     p = sub.add_parser("echo", help="print a topic's messages as YAML, like ros2 topic echo")
     p.add_argument("topic", help="e.g. /packing/planned_placements, /packing/plan, /packing/box_heightmap")

@@ -108,6 +108,23 @@ class CaseConfig:
 
 
 @dataclass(frozen=True)
+class LimitsConfig:
+    """What one request may ask for; a larger request is refused with a message before any work."""
+
+    max_items: int = 200  # objects in one case (items, object_names, mesh_paths)
+    min_scale: float = 0.01  # an instance's scale (catalog entries, placement requests)
+    max_scale: float = 10.0
+    max_mesh_file_mb: float = 64.0  # mesh files are refused above this size ...
+    max_mesh_faces: int = 1_000_000  # ... or with more triangles
+    max_image_pixels: int = 1_000_000  # any image in a request (heightmaps, object views)
+
+    def __post_init__(self) -> None:
+        if not (self.max_items >= 1 and 0 < self.min_scale <= self.max_scale and self.max_mesh_file_mb > 0
+                and self.max_mesh_faces >= 1 and self.max_image_pixels >= 1):
+            raise ValueError(f"limits must be positive with min_scale <= max_scale, got {self}")
+
+
+@dataclass(frozen=True)
 class SceneConfig:
     """What the simulator side reads: the box, physics, the object pool and how cases are drawn.
 
@@ -120,6 +137,7 @@ class SceneConfig:
     sim: SimConfig = field(default_factory=SimConfig)
     pool: PoolConfig = field(default_factory=PoolConfig)
     cases: CaseConfig = field(default_factory=CaseConfig)
+    limits: LimitsConfig = field(default_factory=LimitsConfig)
 
     def replace(self, **sections: Any):
         """Copy with whole sections or fields replaced, e.g. replace(box=BoxSpec(resolution=100))."""

@@ -51,7 +51,7 @@ from packing_sim.object_model import MeshError, ObjectModel
 
 LOG = logging.getLogger(__name__)
 
-ANALYSIS_VERSION = 3  # bump when the analysis below changes its results
+ANALYSIS_VERSION = 4  # bump when the analysis below changes its results
 VOXEL_BUDGET = 2_000_000  # voxels in the bounding box (fallback for open meshes), 64-256 along the largest side
 SAMPLES_ALONG_LARGEST_SIDE = 64  # grid sampling of convex-part unions
 MIN_SAMPLES_ALONG_SMALLEST_SIDE = 12
@@ -73,23 +73,33 @@ def shape_difficulty(bbox_fill: float, convexity: float, thinness: float, pool: 
     return "easy" if regular else "hard"
 
 
-def analyse_mesh(source: MeshSource, pool: PoolConfig, box: BoxSpec, cache: Path) -> ObjectModel:
+def analyse_mesh(
+    source: MeshSource, pool: PoolConfig, box: BoxSpec, cache: Path, face_limit: int | None = None
+) -> ObjectModel:
     """Analyse one mesh (or load its cached analysis); raises MeshError when it is unusable.
 
+    `face_limit`: a file with more triangles is refused (user files; the pool's are trusted).
     The returned model has `collision_path=""`; see packing_sim.object_sets.with_collision.
     """
     mesh_path, info_path = _entry_paths(source, pool, cache)
     info = _cached_info(mesh_path, info_path)
     if info is None:
         try:
-            parts, watertight = _load_parts(source)
+            parts, watertight = _load_parts(source, face_limit)
             info, canonical_parts = _canonicalise(parts, watertight, source)
         except QhullError as err:
             raise MeshError(source.path, f"has no proper convex hull (degenerate geometry): {err}") from err
+        info["source_faces"] = sum(len(part.faces) for part in parts)
         simplified = _decimated(canonical_parts, pool.max_faces)
         write_obj_parts(mesh_path, [(part.vertices, part.faces) for part in simplified])
         write_json(info_path, info)
+    elif face_limit is not None and info["source_faces"] > face_limit:
+        _refuse_faces(source.path, info["source_faces"], face_limit)
     return _model(info, source, mesh_path, pool, box)
+
+
+def _refuse_faces(path: str, faces: int, limit: int) -> None:
+    raise MeshError(path, f"has {faces} triangles; the limit is {limit} (limits.max_mesh_faces): decimate it first")
 
 
 def _decimated(parts: Sequence[trimesh.Trimesh], max_faces: int) -> list[trimesh.Trimesh]:
@@ -159,7 +169,7 @@ def _model(info: dict[str, Any], source: MeshSource, mesh_path: Path, pool: Pool
     )
 
 
-def _load_parts(source: MeshSource) -> tuple[list[trimesh.Trimesh], bool]:
+def _load_parts(source: MeshSource, face_limit: int | None = None) -> tuple[list[trimesh.Trimesh], bool]:
     """The source's mesh in metres, repaired (convex-part files: one hull per part), and
     whether the file's surface was watertight once duplicate vertices were merged."""
     if source.convex_parts:
@@ -183,6 +193,8 @@ def _load_parts(source: MeshSource) -> tuple[list[trimesh.Trimesh], bool]:
         raise MeshError(source.path, f"cannot be parsed as a mesh ({type(err).__name__}: {err})") from err
     if not isinstance(loaded, trimesh.Trimesh) or len(loaded.faces) == 0:
         raise MeshError(source.path, "holds no triangles (empty mesh)")
+    if face_limit is not None and len(loaded.faces) > face_limit:
+        _refuse_faces(source.path, len(loaded.faces), face_limit)
     _check_vertices(loaded.vertices, source.path)
     mesh = trimesh.Trimesh(np.asarray(loaded.vertices) * source.scale, np.asarray(loaded.faces), process=False)
     _check_not_flat(mesh.vertices, source.path)

@@ -1,16 +1,37 @@
 """What every node of the suite shares: `main` (init, spin, clean shutdown) and service error answers."""
 from __future__ import annotations
 
+import contextlib
 import faulthandler
 import functools
 import logging
+import os
+import signal
+import threading
 import sys
+import time
 import traceback
-from typing import Any, Callable
+from typing import Any, Callable, Iterator
 
 import rclpy
 from rclpy.executors import ExternalShutdownException, MultiThreadedExecutor
 from rclpy.node import Node
+from rclpy.signals import SignalHandlerOptions
+
+
+SPIN_POLL_S = 0.1  # the main loop's wait: how soon a signal is seen
+DRAIN_S = 2.0  # after SIGINT/SIGTERM, how long running work gets to answer (cancelled) before shutdown
+SHUTDOWN_S = 0.5  # then how long the executor waits for its callbacks
+
+
+class StopRequest:
+    """Set by SIGINT/SIGTERM (the handlers installed by run_node); the main loop polls it."""
+
+    def __init__(self) -> None:
+        self.signal: int | None = None
+
+    def __call__(self, signum: int, _frame: Any) -> None:
+        self.signal = signum
 
 
 def run_node(
@@ -20,26 +41,58 @@ def run_node(
     args: list[str] | None = None,
     threads: int | None = None,
 ) -> None:
-    """Spin the node until SIGINT/SIGTERM; a fatal start-up error exits 2 with its message."""
+    """Spin the node until SIGINT/SIGTERM; a fatal start-up error exits 2 with its message.
+
+    rclpy's own signal handlers are off: on a signal the node's running work is
+    cancelled first (`node.cancel_work(reason)` where the node has it) and
+    answered while the executor still spins, for up to DRAIN_S (service
+    callbacks in flight), then the executor, the node and rclpy shut down in
+    that order.
+    """
     faulthandler.enable()  # a crash in native code prints the Python stack to stderr (see packing bringup)
     logging.basicConfig(level=logging.WARNING)
-    rclpy.init(args=args)
+    stop = StopRequest()
+    previous = {sig: signal.signal(sig, stop) for sig in (signal.SIGINT, signal.SIGTERM)}
+    rclpy.init(args=args, signal_handler_options=SignalHandlerOptions.NO)
     executor = MultiThreadedExecutor(num_threads=threads)
     node = None
     try:
         node = make_node()
         executor.add_node(node)
-        executor.spin()
+        while stop.signal is None and rclpy.ok():
+            executor.spin_once(timeout_sec=SPIN_POLL_S)
+        _drain(name, node, executor, stop)
     except (KeyboardInterrupt, ExternalShutdownException):
         pass
     except fatal_errors as err:
         print(f"{name}: error: {err}", file=sys.stderr, flush=True)
         raise SystemExit(2) from err
     finally:
-        executor.shutdown()
+        if not executor.shutdown(timeout_sec=SHUTDOWN_S):
+            # a callback still runs (a long computation): destroying the node under it can crash
+            # in native code, and its thread would hold the exit; leave at once instead
+            print(f"{name}: a callback was still running at shutdown; exiting without waiting for it",
+                  file=sys.stderr, flush=True)
+            os._exit(0)
         if node is not None:
             node.destroy_node()
         rclpy.try_shutdown()
+        for sig, handler in previous.items():
+            signal.signal(sig, handler)
+
+
+def _drain(name: str, node: Node, executor: MultiThreadedExecutor, stop: StopRequest) -> None:
+    """Cancel the node's running work and keep spinning until it has answered (at most DRAIN_S)."""
+    if stop.signal is None:
+        return
+    cancel = getattr(node, "cancel_work", None)
+    if cancel is not None:
+        cancel(f"cancelled: {name} is shutting down ({signal.Signals(stop.signal).name})")
+    deadline = time.monotonic() + DRAIN_S
+    while in_flight(node) and time.monotonic() < deadline and rclpy.ok():
+        executor.spin_once(timeout_sec=0.02)
+    for _ in range(5):  # let the last answers go out
+        executor.spin_once(timeout_sec=0.01)
 
 
 def failed_response(node: Node, response: Any, message: str) -> Any:
@@ -51,6 +104,27 @@ def failed_response(node: Node, response: Any, message: str) -> Any:
 
 
 ServiceCallback = Callable[[Any, Any, Any], Any]  # (node, request, response) -> response
+_IN_FLIGHT_LOCK = threading.Lock()
+
+
+def in_flight(node: Node) -> int:
+    """How many service callbacks (decorated with service_callback) of the node are running."""
+    return getattr(node, "_callbacks_in_flight", 0)
+
+
+def _count_in_flight(node: Node, step: int) -> None:
+    with _IN_FLIGHT_LOCK:
+        node._callbacks_in_flight = in_flight(node) + step
+
+
+@contextlib.contextmanager
+def working(node: Node) -> Iterator[None]:
+    """Counts a callback that is not a service_callback (an action's) as in flight while it runs."""
+    _count_in_flight(node, +1)
+    try:
+        yield
+    finally:
+        _count_in_flight(node, -1)
 
 
 def service_callback(
@@ -67,13 +141,16 @@ def service_callback(
     def decorate(callback: ServiceCallback) -> ServiceCallback:
         @functools.wraps(callback)
         def answer(node: Node, request: Any, response: Any) -> Any:
-            try:
-                return callback(node, request, response)
-            except request_errors as err:
-                return failed_response(node, response, f"{service}: {err}")
-            except Exception as err:  # noqa: BLE001 - a service must answer, never die
-                node.get_logger().error(traceback.format_exc())
-                return failed_response(node, response, f"{service}: internal error ({type(err).__name__}: {err})")
+            with working(node):
+                try:
+                    return callback(node, request, response)
+                except request_errors as err:
+                    return failed_response(node, response, f"{service}: {err}")
+                except Exception as err:  # noqa: BLE001 - a service must answer, never die
+                    node.get_logger().error(traceback.format_exc())
+                    return failed_response(
+                        node, response, f"{service}: internal error ({type(err).__name__}: {err})"
+                    )
 
         return answer
 

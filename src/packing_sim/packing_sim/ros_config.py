@@ -11,7 +11,7 @@ from __future__ import annotations
 
 import array
 import dataclasses
-from typing import Any, Mapping
+from typing import Any, Mapping, Sequence
 
 from packing_sim.config import ConfigError, SceneConfig, config_from_dict, load_config
 
@@ -52,11 +52,15 @@ def unflatten_config(values: Mapping[str, Any], config_type: type = SceneConfig)
     return config_from_dict(nested, config_type)
 
 
-def declare_config_parameters(node: Any, config_type: type, partial: bool = False) -> Any:
-    """Declare `config_file` and every field of `config_type` on an rclpy node; the resulting config.
+def declare_config_parameters(
+    node: Any, config_type: type, partial: bool = False, sections: Sequence[str] | None = None
+) -> Any:
+    """Declare `config_file` and the fields of `config_type` on an rclpy node; the resulting config.
 
     `partial`: the file may hold sections of other nodes (the sim node reads only
-    the scene's); they are neither declared nor checked here.
+    the scene's); they are neither declared nor checked here. `sections`: only
+    the fields of these top-level sections (or top-level fields) become
+    parameters, the ones the node reads; the others keep the file's values.
 
     Raises ConfigError when the file or an overridden value is malformed.
     """
@@ -74,6 +78,9 @@ def declare_config_parameters(node: Any, config_type: type, partial: bool = Fals
     base = load_config(config_file or None, config_type, partial)
     values = {}
     for name, default in flatten_config(base).items():
+        if sections is not None and name.split(".")[0] not in sections:
+            values[name] = default
+            continue
         descriptor = ParameterDescriptor(
             description=f"config field {name} (metres, radians, seconds); default from "
             f"{config_file or 'the built-in defaults'}",

@@ -1,16 +1,21 @@
 """sim_node: the PyBullet packing scene behind two ROS services.
 
 Services
-  /packing/reset_scene      packing_msgs/srv/ResetScene: build the named case, empty the
+  packing/reset_scene       packing_msgs/srv/ResetScene: build the named case, empty the
                             box (a fresh PyBullet world), answer the object catalog (with
                             skip_views, without views: they are computed afterwards, while
                             the episode runs, and published with the catalog)
-  /packing/apply_placement  packing_msgs/srv/ApplyPlacement: drop one object of the
+  packing/apply_placement   packing_msgs/srv/ApplyPlacement: drop one object of the
                             scene at a planned pose, let it settle, answer the settled
                             pose and the new box heightmap
+  packing/release_scene     packing_msgs/srv/ReleaseScene: end a plan's hold on the scene
+A reset with a `holder` (manager_node's plans) holds the scene: until it is released, or
+lapses after `hold_timeout` s without a call, other resets are refused and placements must
+name the held scene's id, so no second client can disturb a running plan.
 Topics (transient local, depth 1: a late subscriber gets the latest message)
-  /packing/box_heightmap    sensor_msgs/Image 32FC1, metres, after every reset and placement
-  /packing/object_catalog   packing_msgs/ObjectCatalog with the views, after every reset
+  packing/box_heightmap     sensor_msgs/Image 32FC1, metres, after every reset and placement
+  packing/object_catalog    packing_msgs/ObjectCatalog with the views, after every reset
+All names are relative: `-r __ns:=/robot2` moves the whole suite.
 Parameters
   config_file and every SceneConfig field (see packing_sim.ros_config);
   workers: processes for mesh preprocessing on a cold cache.
@@ -21,12 +26,14 @@ from __future__ import annotations
 
 import os
 import threading
+import time
 import traceback
+import uuid
 from dataclasses import dataclass, field
 
 import numpy as np
-from packing_msgs.msg import ObjectCatalog, ObjectViews
-from packing_msgs.srv import ApplyPlacement, ResetScene
+from packing_msgs.msg import ObjectCatalog, ObjectViews, SkippedObject
+from packing_msgs.srv import ApplyPlacement, ReleaseScene, ResetScene
 from rclpy.node import Node
 from rclpy.qos import DurabilityPolicy, QoSProfile, ReliabilityPolicy
 from sensor_msgs.msg import Image
@@ -39,7 +46,7 @@ from packing_msgs_py import (
     object_views_to_msg,
     pose_to_msg,
 )
-from packing_sim.case_spec import CaseSpec, CaseSpecError, build_case, case_spec_from_request
+from packing_sim.case_spec import CaseSpec, CaseSpecError, UnusableObject, build_case, case_spec_from_request
 from packing_sim.node_runner import run_node, service_callback
 from packing_sim.config import ConfigError, SceneConfig
 from packing_sim.mesh_sources import ObjectSourceError
@@ -52,32 +59,52 @@ BOX_FRAME = "box"
 LATCHED_QOS = QoSProfile(depth=1, durability=DurabilityPolicy.TRANSIENT_LOCAL, reliability=ReliabilityPolicy.RELIABLE)
 
 
+DEFAULT_HOLD_TIMEOUT = 60.0  # s without a call after which a plan's hold on the scene lapses
+
+
 class SceneError(ValueError):
-    """A request does not fit the current scene (no scene, unknown or repeated object id)."""
+    """A request does not fit the current scene (no scene, unknown or repeated object id, held by a plan)."""
 
 
-RESET_ERRORS = (CaseSpecError, MeshError, ObjectSourceError, ObjectHeightmapError)  # answered, not logged
+RESET_ERRORS = (CaseSpecError, MeshError, ObjectSourceError, ObjectHeightmapError, SceneError)  # answered
 APPLY_ERRORS = (SceneError, MessageValidationError, MeshError)
 
 
 @dataclass
 class Scene:
-    """The current case in a simulator, and which of its objects were applied already."""
+    """The current case in a simulator, which of its objects were applied, and who holds it."""
 
     simulator: PackingSimulator
     instances: dict[int, ObjectInstance]
+    scene_id: str = field(default_factory=lambda: uuid.uuid4().hex)
     applied: set[int] = field(default_factory=set)
+    holder: str = ""  # the plan holding the scene ("" : nobody)
+    hold_timeout: float = DEFAULT_HOLD_TIMEOUT
+    last_call: float = field(default_factory=time.monotonic)
+
+    def held_against(self, scene_id: str) -> bool:
+        """Whether a call naming `scene_id` must be refused: a live hold it does not belong to."""
+        if not self.holder or time.monotonic() - self.last_call > self.hold_timeout:
+            return False
+        return scene_id != self.scene_id
 
 
-def object_views_message(instance: ObjectInstance, pixel_size: float, with_views: bool = True) -> ObjectViews:
+def object_views_message(
+    instance: ObjectInstance, pixel_size: float, with_views: bool = True, stamp=None
+) -> ObjectViews:
     """The catalog entry of an instance: sizes, centre of mass and (with_views) its six principal
     views (front, rear, left, right, top, bottom) on a square canvas just big enough for it, at the
-    box heightmap's pixel size."""
+    box heightmap's pixel size, stamped `stamp`."""
     views = square_principal_views(instance.scaled_mesh(), pixel_size) if with_views else None
     return object_views_to_msg(
         instance.instance_id, instance.model.name, instance.model.mesh_path, instance.scale, instance.volume,
-        instance.extents, views, center_of_mass=instance.center_of_mass,
+        instance.extents, views, center_of_mass=instance.center_of_mass, stamp=stamp,
     )
+
+
+def skipped_messages(unusable: list[UnusableObject]) -> list[SkippedObject]:
+    """The objects a request named that could not be loaded (object id -1), with the reason."""
+    return [SkippedObject(object_id=-1, name=item.name, reason=item.reason) for item in unusable if item.name]
 
 
 class PackingScene:
@@ -88,19 +115,60 @@ class PackingScene:
         self.workers = workers
         self.scene: Scene | None = None
 
-    def reset(self, spec: CaseSpec) -> tuple[list[ObjectInstance], list[str], np.ndarray]:
-        """Build the case in a fresh simulator; (instances, skipped-mesh messages, box heightmap)."""
+    def reset(
+        self, spec: CaseSpec, holder: str = "", hold_timeout: float = 0.0
+    ) -> tuple[list[ObjectInstance], list[UnusableObject], np.ndarray]:
+        """Build the case in a fresh simulator; (instances, skipped meshes, box heightmap).
+
+        A non-empty `holder` holds the new scene (see the module docstring);
+        SceneError while another holder's hold is live.
+        """
+        self.check_not_held("reset the scene")
+        if not (hold_timeout >= 0 and np.isfinite(hold_timeout)):
+            raise SceneError(f"hold_timeout must be 0 (the default, {DEFAULT_HOLD_TIMEOUT:g} s) or positive seconds, "
+                             f"got {hold_timeout}")
         instances, errors = build_case(self.config, spec, workers=self.workers)
+        self.check_not_held("reset the scene")  # a plan may have taken the scene while the meshes loaded
         self.close()
         simulator = PackingSimulator(self.config.box, self.config.sim)
-        self.scene = Scene(simulator, {instance.instance_id: instance for instance in instances})
+        self.scene = Scene(simulator, {instance.instance_id: instance for instance in instances}, holder=holder,
+                           hold_timeout=hold_timeout or DEFAULT_HOLD_TIMEOUT)
         return instances, errors, simulator.scan_heightmap()
 
-    def apply(self, object_id: int, position: np.ndarray, quaternion: tuple) -> tuple[PlacementOutcome, np.ndarray]:
-        """Place one object of the scene; its outcome and the box heightmap after settling."""
+    def check_not_held(self, action: str, scene_id: str = "") -> None:
+        """SceneError when a plan holds the scene and `scene_id` is not its id."""
+        scene = self.scene
+        if scene is not None and scene.held_against(scene_id):
+            idle = time.monotonic() - scene.last_call
+            raise SceneError(
+                f"cannot {action}: a plan ({scene.holder}) holds the scene; try again when it has ended "
+                f"(its hold lapses {scene.hold_timeout - idle:.0f} s after its last call)"
+            )
+
+    def release(self, scene_id: str) -> str:
+        """End the hold on scene `scene_id`; what happened, for the answer."""
+        scene = self.scene
+        if scene is None or scene.scene_id != scene_id:
+            raise SceneError(f"scene {scene_id!r} is not the current scene; nothing to release")
+        holder, scene.holder = scene.holder, ""
+        return f"released the hold of {holder}" if holder else "the scene was not held"
+
+    def apply(
+        self, object_id: int, position: np.ndarray, quaternion: tuple, scene_id: str = ""
+    ) -> tuple[PlacementOutcome, np.ndarray]:
+        """Place one object of the scene; its outcome and the box heightmap after settling.
+
+        `scene_id` (ResetScene's answer) must name the current scene when given,
+        and while a plan holds the scene.
+        """
         scene = self.scene
         if scene is None:
-            raise SceneError("no scene yet: call /packing/reset_scene first")
+            raise SceneError("no scene yet: call packing/reset_scene first")
+        if scene_id and scene_id != scene.scene_id:
+            raise SceneError(f"scene {scene_id!r} was replaced by a reset; this placement is for a scene gone")
+        self.check_not_held("place an object", scene_id)
+        if scene_id:
+            scene.last_call = time.monotonic()
         if object_id not in scene.instances:
             raise SceneError(
                 f"object id {object_id} is not in the current scene (ids 0..{len(scene.instances) - 1})"
@@ -133,27 +201,35 @@ class SimNode(Node):
         self.scene = PackingScene(self.config, workers)
         self.scene_generation = 0  # counts resets, so a late catalog of an old scene is not published
         self.generation_lock = threading.Lock()
-        self.heightmap_publisher = self.create_publisher(Image, "/packing/box_heightmap", LATCHED_QOS)
-        self.catalog_publisher = self.create_publisher(ObjectCatalog, "/packing/object_catalog", LATCHED_QOS)
-        self.create_service(ResetScene, "/packing/reset_scene", self.on_reset_scene)
-        self.create_service(ApplyPlacement, "/packing/apply_placement", self.on_apply_placement)
-        self.heightmap_publisher.publish(heightmap_to_image(self.scene.box_heightmap(), BOX_FRAME))
-        self.get_logger().info("ready: /packing/reset_scene, /packing/apply_placement")
+        self.scene_lock = threading.Lock()  # one reset / placement / release at a time
+        self.heightmap_publisher = self.create_publisher(Image, "packing/box_heightmap", LATCHED_QOS)
+        self.catalog_publisher = self.create_publisher(ObjectCatalog, "packing/object_catalog", LATCHED_QOS)
+        self.create_service(ResetScene, "packing/reset_scene", self.on_reset_scene)
+        self.create_service(ApplyPlacement, "packing/apply_placement", self.on_apply_placement)
+        self.create_service(ReleaseScene, "packing/release_scene", self.on_release_scene)
+        self.heightmap_publisher.publish(self._heightmap_image(self.scene.box_heightmap()))
+        self.get_logger().info("ready: packing/reset_scene, packing/apply_placement, packing/release_scene")
+
+    def _heightmap_image(self, heightmap: np.ndarray) -> Image:
+        return heightmap_to_image(heightmap, BOX_FRAME, self.get_clock().now())
 
     @service_callback("reset_scene", RESET_ERRORS)
     def on_reset_scene(self, request: ResetScene.Request, response: ResetScene.Response) -> ResetScene.Response:
         spec = case_spec_from_request(request)
-        with self.generation_lock:
-            self.scene_generation += 1
-            generation = self.scene_generation
-        instances, errors, heightmap = self.scene.reset(spec)
+        with self.scene_lock:
+            with self.generation_lock:
+                self.scene_generation += 1
+                generation = self.scene_generation
+            instances, unusable, heightmap = self.scene.reset(spec, request.holder, float(request.hold_timeout))
+            response.scene_id = self.scene.scene.scene_id
         catalog = self._catalog(instances, with_views=not request.skip_views)
         response.catalog = catalog
-        response.box_heightmap = heightmap_to_image(heightmap, BOX_FRAME, self.get_clock().now())
+        response.box_heightmap = self._heightmap_image(heightmap)
+        response.skipped = skipped_messages(unusable)
         response.success = True
         response.message = f"scene with {len(instances)} objects"
-        if errors:
-            response.message += f"; skipped {len(errors)} meshes: {'; '.join(errors)}"
+        if unusable:
+            response.message += f"; skipped {len(unusable)} meshes: {'; '.join(map(str, unusable))}"
             self.get_logger().warning(response.message)
         self.heightmap_publisher.publish(response.box_heightmap)
         if request.skip_views:
@@ -164,8 +240,9 @@ class SimNode(Node):
 
     def _catalog(self, instances: list[ObjectInstance], with_views: bool) -> ObjectCatalog:
         pixel_size = self.config.box.pixel_size
-        entries = [object_views_message(instance, pixel_size, with_views) for instance in instances]
-        return catalog_to_msg(entries, BOX_FRAME, self.get_clock().now())
+        stamp = self.get_clock().now()
+        entries = [object_views_message(instance, pixel_size, with_views, stamp) for instance in instances]
+        return catalog_to_msg(entries, BOX_FRAME, stamp)
 
     def _publish_full_catalog(self, generation: int, instances: list[ObjectInstance]) -> None:
         """Background thread after a skip_views reset: the catalog with views, unless a newer reset came.
@@ -187,19 +264,28 @@ class SimNode(Node):
     ) -> ApplyPlacement.Response:
         placement = request.placement
         position, quaternion = msg_to_pose(placement.pose)
-        outcome, heightmap = self.scene.apply(placement.object_id, position, quaternion)
+        with self.scene_lock:
+            outcome, heightmap = self.scene.apply(placement.object_id, position, quaternion, request.scene_id)
         result = placement
         result.settled_pose = pose_to_msg(outcome.settled_position, outcome.settled_quaternion)
         result.stable = bool(outcome.stable)
         result.inside_box = bool(outcome.inside_box)
         response.result = result
-        response.box_heightmap = heightmap_to_image(heightmap, BOX_FRAME, self.get_clock().now())
+        response.box_heightmap = self._heightmap_image(heightmap)
         response.settle_time = float(outcome.settle_time)
         response.success = True
         response.message = "stable" if outcome.stable else ("unstable" if outcome.inside_box else "not inside the box")
         self.heightmap_publisher.publish(response.box_heightmap)
         return response
 
+    @service_callback("release_scene", (SceneError,))
+    def on_release_scene(
+        self, request: ReleaseScene.Request, response: ReleaseScene.Response
+    ) -> ReleaseScene.Response:
+        with self.scene_lock:
+            response.message = self.scene.release(request.scene_id)
+        response.success = True
+        return response
 
     def destroy_node(self) -> None:
         self.scene.close()

@@ -20,7 +20,7 @@ from __future__ import annotations
 import logging
 import time
 from dataclasses import dataclass, replace
-from typing import Callable, Protocol, Sequence
+from typing import Any, Callable, Protocol, Sequence
 
 import numpy as np
 
@@ -46,6 +46,18 @@ from packing_planner.policies.state import ObjectViewCache, PackingState
 
 
 ENGINE_ERRORS: tuple[type[Exception], ...] = (MeshError, SimulationError)  # one object fails; the plan goes on
+
+
+class EpisodeInterrupted(RuntimeError):
+    """Ends an episode early, keeping what was placed: a node that stopped answering, a cancel, a deadline.
+
+    `failed` says whether the plan counts as failed (a dead node, a cancel) or
+    only as cut short (the time budget ran out).
+    """
+
+    def __init__(self, reason: str, failed: bool = True) -> None:
+        super().__init__(reason)
+        self.failed = failed
 
 
 @dataclass(frozen=True)
@@ -149,59 +161,80 @@ def run_episode(
     Returns the plan (placements, skipped objects, metrics) and the final box
     heightmap. `deadline` is a time.monotonic() value after which no new object
     is started. `observer(state, action, reward, next_state)` is called after
-    every step (a decided placement, made or not). Only ENGINE_ERRORS of a
-    placement are caught (that object is left out); any other error, such as
-    a node that stopped answering, ends the episode and propagates.
+    every step (a decided placement, made or not). ENGINE_ERRORS of a
+    placement leave that object out. EpisodeInterrupted (raised by the placer
+    or the simulator: a node that stopped answering, a cancel) ends the
+    episode with what was placed: the plan's `interrupted` holds the reason and
+    every object not placed is skipped with it. Any other error propagates.
     """
     box = config.box
     box_heightmap = validate_heightmap(simulator.scan_heightmap(), box.shape, box.height)
     state = PackingState(box_heightmap, tuple(case), 0.0, (), config.top_k, ObjectViewCache(box.pixel_size))
-    while state.remaining:
-        if deadline is not None and time.monotonic() > deadline:
-            plan.skipped.extend({"object_id": o.instance_id, "reason": "time budget exhausted"} for o in state.remaining)
-            break
-        start = time.perf_counter()
-        remaining = list(state.remaining)
-        ranked = sequence.rank(state)
-        if not ranked:
-            raise SequencePolicyError(
-                f"sequence policy {sequence.name!r} ranked none of the {len(remaining)} remaining objects; "
-                "rank at least one"
-            )
-        chosen = None
-        for instance in ranked:
-            decision = placer.decide(state.box_heightmap, instance)
-            if decision is not None:
-                chosen = (instance, decision)
-                break
-            remaining.remove(instance)
-            plan.skipped.append({"object_id": instance.instance_id, "reason": "no legal placement"})
-        if chosen is None:  # every ranked object was left out: rank the rest
-            state = replace(state, remaining=tuple(remaining))
-            continue
-        instance, decision = chosen
-        planning_time = time.perf_counter() - start
-        remaining.remove(instance)
-        next_state = replace(state, remaining=tuple(remaining))
-        outcome = _execute(instance, decision, simulator, box.height, plan)
-        if outcome is not None:
-            placed = _planned_placement(len(plan.placements), instance, decision, outcome, planning_time)
-            plan.placements.append(placed)
-            if on_placement is not None:
-                on_placement(placed)
-            box_heightmap = validate_heightmap(simulator.scan_heightmap(), box.shape, box.height)
-            packed_volume = state.packed_volume + (instance.volume if outcome.inside_box else 0.0)
-            next_state = replace(
-                next_state, box_heightmap=box_heightmap, packed_volume=packed_volume,
-                stable_flags=state.stable_flags + (bool(outcome.stable),),
-            )
-        if observer is not None:
-            observer(state, StepAction(instance, decision), step_reward(state, next_state, config), next_state)
-        state = next_state
+    try:
+        while state.remaining:
+            if deadline is not None and time.monotonic() > deadline:
+                raise EpisodeInterrupted("time budget exhausted", failed=False)
+            state = _step(state, sequence, placer, simulator, config, plan, on_placement, observer)
+    except EpisodeInterrupted as err:  # state: the last one reached
+        if err.failed:
+            plan.interrupted = str(err)
+        already = {skip["object_id"] for skip in plan.skipped}
+        plan.skipped.extend(_skip(o, str(err)) for o in state.remaining if o.instance_id not in already)
     placed_ids = {p.object_id for p in plan.placements if p.inside_box}
     plan.unpacked = sorted(o.instance_id for o in case if o.instance_id not in placed_ids)
     plan.metrics = episode_metrics(plan, state.packed_volume, state.box_heightmap, config)
     return plan, state.box_heightmap
+
+
+def _step(
+    state: PackingState,
+    sequence: SequencePolicy,
+    placer: Placer,
+    simulator: EpisodeSimulator,
+    config: PackingConfig,
+    plan: PackingPlan,
+    on_placement: Callable[[PlannedPlacement], None] | None,
+    observer: Observer | None,
+) -> PackingState:
+    """One decision of the episode (a placement made, or the ranked objects left out); the next state."""
+    box = config.box
+    start = time.perf_counter()
+    remaining = list(state.remaining)
+    ranked = sequence.rank(state)
+    if not ranked:
+        raise SequencePolicyError(
+            f"sequence policy {sequence.name!r} ranked none of the {len(remaining)} remaining objects; "
+            "rank at least one"
+        )
+    chosen = None
+    for instance in ranked:
+        decision = placer.decide(state.box_heightmap, instance)
+        if decision is not None:
+            chosen = (instance, decision)
+            break
+        remaining.remove(instance)
+        plan.skipped.append(_skip(instance, "no legal placement"))
+    if chosen is None:  # every ranked object was left out: rank the rest
+        return replace(state, remaining=tuple(remaining))
+    instance, decision = chosen
+    planning_time = time.perf_counter() - start
+    remaining.remove(instance)
+    next_state = replace(state, remaining=tuple(remaining))
+    outcome = _execute(instance, decision, simulator, box.height, plan)
+    if outcome is not None:
+        placed = _planned_placement(len(plan.placements), instance, decision, outcome, planning_time)
+        plan.placements.append(placed)
+        if on_placement is not None:
+            on_placement(placed)
+        box_heightmap = validate_heightmap(simulator.scan_heightmap(), box.shape, box.height)
+        packed_volume = state.packed_volume + (instance.volume if outcome.inside_box else 0.0)
+        next_state = replace(
+            next_state, box_heightmap=box_heightmap, packed_volume=packed_volume,
+            stable_flags=state.stable_flags + (bool(outcome.stable),),
+        )
+    if observer is not None:
+        observer(state, StepAction(instance, decision), step_reward(state, next_state, config), next_state)
+    return next_state
 
 
 def _execute(
@@ -210,14 +243,19 @@ def _execute(
 ) -> PlacementOutcome | None:
     """Simulate a decided placement; None (and a skipped entry) when it is over the lid or fails in the engine."""
     if over_lid(decision.top_height, box_height):
-        plan.skipped.append({"object_id": instance.instance_id, "reason": "placement over the lid"})
+        plan.skipped.append(_skip(instance, "placement over the lid"))
         return None
     try:
         return simulator.place(instance, decision.position, decision.quaternion)
     except ENGINE_ERRORS as err:  # a broken object must not lose the rest of the plan
         LOG.error("placing object %d (%s) failed: %s", instance.instance_id, instance.model.name, err)
-        plan.skipped.append({"object_id": instance.instance_id, "reason": f"simulation failed: {err}"})
+        plan.skipped.append(_skip(instance, f"simulation failed: {err}"))
         return None
+
+
+def _skip(instance: ObjectInstance, reason: str) -> dict[str, Any]:
+    """A plan's skipped entry."""
+    return {"object_id": instance.instance_id, "name": instance.model.name, "reason": reason}
 
 
 def _planned_placement(

@@ -20,6 +20,7 @@ from packing_planner.settings import PackingConfig
 from packing_planner.policies.base import PlacementPolicy, SequencePolicy
 from packing_planner.policies.placement import (
     HeightmapMinimization,
+    ObjectiveGreedyHM,
     PackItPlacement,
     RandomLegalPlacement,
     RandomPlacement,
@@ -87,6 +88,7 @@ PLACEMENTS: dict[str, PolicyKind[PlacementPolicy]] = {
     "random-legal": PolicyKind(lambda config, seed, model: RandomLegalPlacement(config.box, seed + 1)),
     "hm": PolicyKind(lambda config, seed, model: HeightmapMinimization(config.box, config.heuristics)),
     "stable-hm": PolicyKind(lambda config, seed, model: StableHeightmapMinimization(config.box, config.heuristics)),
+    "hm-j": PolicyKind(lambda config, seed, model: ObjectiveGreedyHM(config.box, config.heuristics, config.objective)),
     "packit": PolicyKind(lambda config, seed, model: PackItPlacement(config.box)),
     "hm-check": PolicyKind(lambda config, seed, model: CheckedHM(config.box, config.heuristics), needs_simulator=True),
     "hm-settled": PolicyKind(

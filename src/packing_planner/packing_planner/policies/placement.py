@@ -1,18 +1,19 @@
 """Heuristic placement policies: random, random legal, HM, PackIt's heuristic and Stable HM."""
 from __future__ import annotations
 
-from dataclasses import replace
+from dataclasses import fields, replace
 from typing import Sequence
 
 import numpy as np
 
 from packing_sim.config import BoxSpec
 
-from packing_planner.settings import HeuristicConfig
+from packing_planner.settings import HeuristicConfig, ObjectiveWeights
 from packing_planner.geometry.landing import footprint_corner, over_lid
 from packing_planner.geometry.object_heightmaps import OrientedHeightmaps
 from packing_planner.policies.base import PlacementCandidates, PlacementChoice
 from packing_planner.policies.placement_search import (
+    CoarseCandidates,
     all_landing_maps,
     full_resolution_candidates,
     hm_candidates,
@@ -136,6 +137,34 @@ class HeightmapMinimization:
             self._factor,
         )
         return PlacementChoice(heightmaps[index], row, col, z, -float(candidates.score[k]))
+
+
+class ObjectiveGreedyHM(HeightmapMinimization):
+    """HM's search ranked by the geometric part of J after placement instead of the heightmap sum.
+
+    J's C and P share the packed volume V + v, the same for every candidate of
+    one object, so ranking by alpha C + beta P after placement is ranking by
+    alpha / (box area x highest point) + beta / (volume under the heightmap):
+    no free parameter. HM's score breaks ties. It differs from HM where a
+    placement that adds little volume would raise the highest point (C).
+    """
+
+    name = "hm-j"
+
+    def __init__(self, box: BoxSpec, heuristics: HeuristicConfig, weights: ObjectiveWeights) -> None:
+        super().__init__(box, heuristics)
+        self._weights = weights
+
+    def _candidates(self, box_heightmap, heightmaps):
+        candidates, pooled = super()._candidates(box_heightmap, heightmaps)
+        if candidates.score.size == 0:
+            return candidates, pooled
+        area = self._box.length * self._box.width
+        coarse_pixel_area = area / (box_heightmap.size / self._factor**2)
+        highest = np.maximum(float(np.max(box_heightmap)), candidates.top)
+        value = self._weights.alpha / (area * highest) + self._weights.beta / (candidates.height_sum * coarse_pixel_area)
+        order = np.lexsort((candidates.score, -value))
+        return CoarseCandidates(*(getattr(candidates, f.name)[order] for f in fields(CoarseCandidates))), pooled
 
 
 class StableHeightmapMinimization(HeightmapMinimization):

@@ -83,6 +83,8 @@ class CoarseCandidates:
     col: np.ndarray
     z: np.ndarray  # coarse (upper-bound) landing height
     score: np.ndarray  # heightmap sum after placement (+ tie-break), lower is better
+    top: np.ndarray  # the object's top height after placement (m)
+    height_sum: np.ndarray  # coarse heightmap sum after placement, no tie-break (m summed over coarse pixels)
 
 
 def hm_candidates(
@@ -120,15 +122,21 @@ def hm_candidates(
         footprint = np.isfinite(bottom)
         covered = footprint_sums(coarse_box, footprint)
         top_height = landing + oriented.height
-        score = base + footprint.sum() * landing + float(top[footprint].sum()) - covered + bias + tie_break * top_height
+        height_sum = base + footprint.sum() * landing + float(top[footprint].sum()) - covered
+        score = height_sum + bias + tie_break * top_height
         r, c = np.nonzero(legal)
-        parts.append((np.full(r.size, index), r, c, landing[r, c], score[r, c]))
+        parts.append(
+            (np.full(r.size, index), r, c, landing[r, c], score[r, c], top_height[r, c], height_sum[r, c])
+        )
     if not parts:
         empty = np.zeros(0, np.int64)
-        return CoarseCandidates(empty, empty, empty, empty.astype(float), empty.astype(float)), pooled
-    orientation, row, col, z, score = (np.concatenate(x) for x in zip(*parts))
+        none = empty.astype(float)
+        return CoarseCandidates(empty, empty, empty, none, none, none, none), pooled
+    orientation, row, col, z, score, top_height, height_sum = (np.concatenate(x) for x in zip(*parts))
     order = np.lexsort((col, row, orientation, score))
-    return CoarseCandidates(orientation[order], row[order], col[order], z[order], score[order]), pooled
+    return CoarseCandidates(
+        orientation[order], row[order], col[order], z[order], score[order], top_height[order], height_sum[order]
+    ), pooled
 
 
 def full_resolution_candidates(

@@ -1,9 +1,12 @@
-"""`packing call`, `packing echo` and `packing bench-ros`: the suite's stand-ins for the ros2 CLI.
+"""`packing call`, `send-goal`, `echo` and `bench-ros`: the suite's stand-ins for the ros2 CLI.
 
 PyPI has no `ros2` command, so these talk to the nodes with rclpy directly:
 `call` sends one service request and prints the response as YAML (images
-summarised), `echo` prints a topic's messages as YAML separated by `---`, and
-`bench-ros` plans one case in-process and over ROS and prints both wall times.
+summarised), `send-goal` sends a `pack` action goal and prints its feedback as
+it comes and then the result, `echo` prints a topic's messages as YAML
+separated by `---`, and `bench-ros` plans one case in-process and over ROS and
+prints both wall times. Names are relative to `namespace` (the suite's
+`packing bringup --namespace`).
 """
 from __future__ import annotations
 
@@ -17,17 +20,18 @@ import yaml
 
 from packing_sim.case_spec import CaseSpec
 
-CALLABLE_SERVICES = {  # `packing call` name -> (service, packing_msgs/srv type)
-    "plan_packing": ("/plan_packing", "PlanPacking"),
-    "reset_scene": ("/packing/reset_scene", "ResetScene"),
+CALLABLE_SERVICES = {  # `packing call` name -> (relative service name, packing_msgs/srv type)
+    "plan_packing": ("plan_packing", "PlanPacking"),
+    "reset_scene": ("packing/reset_scene", "ResetScene"),
 }
-# topic -> (message module, message type, transient local)
+PACK_ACTION = "pack"
+# relative topic name -> (message module, message type, transient local)
 TOPICS = {
-    "/packing/planned_placements": ("packing_msgs.msg", "Placement", False),
-    "/packing/plan": ("packing_msgs.msg", "PlacementArray", True),
-    "/packing/markers": ("visualization_msgs.msg", "MarkerArray", True),
-    "/packing/box_heightmap": ("sensor_msgs.msg", "Image", True),
-    "/packing/object_catalog": ("packing_msgs.msg", "ObjectCatalog", True),
+    "packing/planned_placements": ("packing_msgs.msg", "Placement", False),
+    "packing/plan": ("packing_msgs.msg", "PlacementArray", True),
+    "packing/markers": ("visualization_msgs.msg", "MarkerArray", True),
+    "packing/box_heightmap": ("sensor_msgs.msg", "Image", True),
+    "packing/object_catalog": ("packing_msgs.msg", "ObjectCatalog", True),
 }
 
 
@@ -119,12 +123,14 @@ class ClientSession:
 
 
 def topic_type(topic: str) -> tuple[Any, bool]:
-    """(message class, transient local) of one of the suite's topics; RosCliError for another."""
+    """(message class, transient local) of one of the suite's topics, in any namespace; RosCliError for another."""
     import importlib
 
-    if topic not in TOPICS:
-        raise RosCliError(f"unknown topic {topic!r}; the suite's topics are: {', '.join(TOPICS)}")
-    module, name, latched = TOPICS[topic]
+    relative = next((name for name in TOPICS if topic.strip("/") == name or topic.endswith("/" + name)), None)
+    if relative is None:
+        raise RosCliError(f"unknown topic {topic!r}; the suite's topics are: "
+                          f"{', '.join('/' + name for name in TOPICS)} (in the suite's namespace)")
+    module, name, latched = TOPICS[relative]
     return getattr(importlib.import_module(module), name), latched
 
 
@@ -136,8 +142,8 @@ def message_yaml(msg: Any) -> str:
 
 
 def spec_request(request_type: Any, spec: CaseSpec) -> Any:
-    """A PlanPacking or ResetScene request naming the spec's objects."""
-    request = request_type.Request()
+    """A PlanPacking or ResetScene request (or a Pack goal) naming the spec's objects."""
+    request = request_type.Goal() if hasattr(request_type, "Goal") else request_type.Request()
     request.object_names = list(spec.object_names)
     request.object_set = spec.object_set
     request.items = spec.items
@@ -148,9 +154,11 @@ def spec_request(request_type: Any, spec: CaseSpec) -> Any:
 
 
 def call_service(service: str, spec: CaseSpec, method: str, time_budget: float, timeout: float,
-                 out: TextIO = sys.stdout) -> int:
+                 out: TextIO = sys.stdout, namespace: str = "") -> int:
     """`packing call SERVICE ...`: send the request, print the response as YAML; 0 if success."""
     from packing_msgs import srv
+
+    from packing_planner.ros.bringup import qualified
 
     if service not in CALLABLE_SERVICES:
         raise RosCliError(f"unknown service {service!r}; use one of {', '.join(CALLABLE_SERVICES)}")
@@ -161,9 +169,68 @@ def call_service(service: str, spec: CaseSpec, method: str, time_budget: float, 
         request.method = method
         request.time_budget = time_budget
     with ClientSession() as session:
-        response = session.call(service_type, name, request, timeout)
+        response = session.call(service_type, qualified(namespace, name), request, timeout)
     out.write(message_yaml(response))
     return 0 if response.success else 1
+
+
+def send_goal(spec: CaseSpec, method: str, time_budget: float, timeout: float, out: TextIO = sys.stdout,
+              namespace: str = "", cancel_after: int = 0) -> int:
+    """`packing send-goal`: a `pack` goal; one line per feedback as it comes, then the result as YAML.
+
+    cancel_after > 0 cancels the goal after that many placements. 0 if the result is a success.
+    """
+    from packing_msgs.action import Pack
+    from rclpy.action import ActionClient
+
+    from packing_planner.ros.bringup import qualified
+
+    goal = spec_request(Pack, spec)
+    goal.method = method
+    goal.time_budget = time_budget
+    name = qualified(namespace, PACK_ACTION)
+    done = threading.Event()
+    outcome: dict[str, Any] = {}
+    with ClientSession("packing_send_goal") as session:
+        client = ActionClient(session.node, Pack, name)
+        if not client.wait_for_server(timeout_sec=min(timeout, 60.0)):
+            raise RosCliError(f"action {name} is not available; is `packing bringup` running with the same "
+                              "ROS_DOMAIN_ID and namespace?")
+
+        def feedback(message: Any) -> None:
+            fb = message.feedback
+            position = fb.placement.pose.position
+            out.write(f"feedback: {fb.placed}/{fb.total} placed object {fb.placement.object_id} "
+                      f"({fb.placement.object_name}) at ({position.x:.3f}, {position.y:.3f}, {position.z:.3f}) m\n")
+            out.flush()
+            if cancel_after and fb.placed >= cancel_after and "handle" in outcome and "cancel" not in outcome:
+                outcome["cancel"] = outcome["handle"].cancel_goal_async()
+
+        def result_ready(future: Any) -> None:
+            outcome["result"] = future.result()
+            done.set()
+
+        def accepted(future: Any) -> None:
+            handle = future.result()
+            if not handle.accepted:
+                outcome["rejected"] = True
+                done.set()
+                return
+            outcome["handle"] = handle
+            handle.get_result_async().add_done_callback(result_ready)
+
+        client.send_goal_async(goal, feedback_callback=feedback).add_done_callback(accepted)
+        if not done.wait(timeout):
+            raise RosCliError(f"action {name} gave no result within {timeout:g} s")
+        client.destroy()
+    if outcome.get("rejected"):
+        raise RosCliError(f"action {name} rejected the goal")
+    result = outcome["result"]
+    out.write(f"status: {_GOAL_STATUS.get(result.status, result.status)}\n" + message_yaml(result.result))
+    return 0 if result.result.success else 1
+
+
+_GOAL_STATUS = {4: "succeeded", 5: "canceled", 6: "aborted"}  # action_msgs/GoalStatus
 
 
 def echo_topic(topic: str, count: int, timeout: float, out: TextIO = sys.stdout) -> int:
@@ -220,7 +287,7 @@ def bench_ros(config_file: str | None, spec: CaseSpec, method: str, repeats: int
     same_placements, packed = [], []
     with Bringup(config_file) as bringup, ClientSession("packing_bench") as session:
         ready = bringup.wait_ready()
-        session.wait_for_service(PlanPacking, "/plan_packing", timeout=60.0)
+        session.wait_for_service(PlanPacking, "/plan_packing", timeout=60.0)  # a root-namespace suite
         for run_spec in specs:
             start = time.perf_counter()
             case, _errors = build_case(config, run_spec)

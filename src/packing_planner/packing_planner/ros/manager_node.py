@@ -1,18 +1,28 @@
 """manager_node: the sequence policy and whole-episode planning behind ROS services.
 
 Services
-  /plan_packing            packing_msgs/srv/PlanPacking: reset sim_node's scene with the
-                           named objects, then run the same episode loop as `packing
-                           plan` (sequence policy here, placement by worker_node, physics
-                           by sim_node); answers placements, metrics, unpacked ids
-  /packing/select_object   packing_msgs/srv/SelectObject: the next object among candidates
+  plan_packing             packing_msgs/srv/PlanPacking: reset sim_node's scene with the
+                           named objects (holding it for this plan), then run the same
+                           episode loop as `packing plan` (sequence policy here, placement
+                           by worker_node, physics by sim_node); answers placements, metrics,
+                           unpacked ids and every object not planned with its reason
+  packing/select_object    packing_msgs/srv/SelectObject: the next object among candidates
                            (parameter sequence_policy, among the top_k largest bounding boxes)
+Action
+  pack                     packing_msgs/action/Pack: the same plan as plan_packing, with
+                           feedback per placement and cancellation (the result keeps the
+                           placements made before the cancel)
+One plan runs at a time (a second is answered "busy"). A plan whose worker or sim node
+stops answering ends with success=false naming the node, within call_timeout, and keeps
+the placements made so far; on SIGINT/SIGTERM a running plan is answered "cancelled" first.
 Topics
-  /packing/planned_placements  packing_msgs/Placement, each placement as it is decided
-  /packing/plan                packing_msgs/PlacementArray, the last plan (transient local)
-  /packing/markers             visualization_msgs/MarkerArray, box and packed objects (transient local)
+  packing/planned_placements   packing_msgs/Placement, each placement as it is decided
+  packing/plan                 packing_msgs/PlacementArray, the last plan (transient local)
+  packing/markers              visualization_msgs/MarkerArray, box and packed objects (transient local)
+All names are relative: `-r __ns:=/robot2` moves the whole suite.
 Parameters
-  config_file and every PackingConfig field (see packing_sim.ros_config); sequence_policy
+  config_file and the fields of the config sections it reads (box, orientations, objective,
+  heightmaps, heuristics, top_k, limits; see packing_sim.ros_config); sequence_policy
   (bbox | volume | random | bestfit, or the learned sp); method (used when a request names none);
   call_timeout (s, per placement or physics call); reset_timeout (s, scene reset: preprocesses
   meshes on a cold cache); manager_checkpoint (the checkpoint of a learned sequence_policy, read
@@ -25,13 +35,16 @@ from __future__ import annotations
 import math
 import threading
 import time
+import traceback
 import uuid
 from typing import Callable, Sequence
 
 import numpy as np
 from geometry_msgs.msg import Point
+from packing_msgs.action import Pack
 from packing_msgs.msg import Placement, PlacementArray
-from packing_msgs.srv import ApplyPlacement, PlanPacking, PlanPlacement, ResetScene, SelectObject
+from packing_msgs.srv import ApplyPlacement, PlanPacking, PlanPlacement, ReleaseScene, ResetScene, SelectObject
+from rclpy.action import ActionServer, CancelResponse, GoalResponse
 from rclpy.callback_groups import ReentrantCallbackGroup
 from rclpy.node import Node
 from rclpy.qos import DurabilityPolicy, QoSProfile, ReliabilityPolicy
@@ -47,7 +60,7 @@ from packing_msgs_py import (
 )
 from packing_msgs_py.plan import PackingPlan, PlannedPlacement
 from packing_sim.case_spec import CaseSpec, CaseSpecError, case_spec_from_request, check_case_spec
-from packing_sim.node_runner import failed_response, run_node, service_callback
+from packing_sim.node_runner import failed_response, run_node, service_callback, working
 from packing_sim.config import BoxSpec, ConfigError
 from packing_planner.settings import PackingConfig
 from packing_sim.object_model import ObjectInstance
@@ -66,6 +79,7 @@ from packing_planner.policies.methods import (
 )
 from packing_planner.policies.state import ObjectViewCache, PackingState, top_k_by_bbox
 from packing_planner.ros.remote import (
+    Cancellation,
     RemoteCallError,
     RemotePlacer,
     RemoteRequestError,
@@ -76,13 +90,20 @@ from packing_planner.ros.remote import (
 
 BOX_FRAME = "box"
 
-EXECUTOR_THREADS = 4  # one plan at a time, plus the service responses it waits for
+EXECUTOR_THREADS = 6  # one plan at a time, the service responses it waits for, action bookkeeping
+# what it reads: the episode loop, its metrics and the sequence policies (sim_node owns physics and objects)
+MANAGER_SECTIONS = ("box", "orientations", "objective", "heightmaps", "heuristics", "top_k", "limits")
+RELEASE_TIMEOUT = 5.0  # s for sim_node to answer a release (a hold lapses by itself anyway)
+MIN_HOLD_S = 60.0  # a plan's hold on the scene lapses after this long (or 3 call_timeouts) without a call
 LATCHED_QOS = QoSProfile(depth=1, durability=DurabilityPolicy.TRANSIENT_LOCAL, reliability=ReliabilityPolicy.RELIABLE)
 SEQUENCE_SCORES: dict[str, Callable[[ObjectInstance], float]] = {
     "bbox": lambda instance: instance.bbox_volume,
     "volume": lambda instance: instance.volume,
     "random": lambda instance: 0.0,
 }
+
+
+PlacementCallback = Callable[[PlannedPlacement, PackingPlan], None]  # (placement just made, the plan so far)
 
 
 class PlanRequestError(ValueError):
@@ -92,13 +113,13 @@ class PlanRequestError(ValueError):
 PLAN_ERRORS = (PlanRequestError, RemoteCallError, RemoteRequestError, MessageValidationError, HeightmapError)
 
 
-def checked_plan_request(request: PlanPacking.Request, default_method: str) -> tuple[str, CaseSpec]:
-    """(method, case spec) of a PlanPacking request, or PlanRequestError naming the problem."""
+def checked_plan_request(request, default_method: str, config: PackingConfig) -> tuple[str, CaseSpec]:
+    """(method, case spec) of a PlanPacking request or Pack goal, or PlanRequestError naming the problem."""
     method = request.method or default_method
     try:
         method_parts(method)
         spec = case_spec_from_request(request)
-        check_case_spec(spec)
+        check_case_spec(spec, config.limits)
     except (UnknownMethodError, CaseSpecError) as err:
         raise PlanRequestError(str(err)) from err
     if not (math.isfinite(request.time_budget) and request.time_budget >= 0):
@@ -162,7 +183,7 @@ class ManagerNode(Node):
 
     def __init__(self) -> None:
         super().__init__("manager_node")
-        self.config: PackingConfig = declare_config_parameters(self, PackingConfig)
+        self.config: PackingConfig = declare_config_parameters(self, PackingConfig, sections=MANAGER_SECTIONS)
         self.sequence_name = declare_node_parameter(
             self, "sequence_policy", "bbox", f"select_object's sequence policy: {', '.join(SEQUENCES)}"
         )
@@ -172,25 +193,40 @@ class ManagerNode(Node):
         self.sequences = NodePolicies("sequence", SEQUENCES, self.sequence_name, checkpoint)
         self.sequence_policy = self.sequences.factory(self.sequence_name)(self.config, 0)
         self.default_method = declare_node_parameter(self, "method", BEST_HEURISTIC, "method when a request names none")
-        call_timeout = float(declare_node_parameter(self, "call_timeout", 30.0, "s, per placement or physics call"))
+        self.call_timeout = float(declare_node_parameter(
+            self, "call_timeout", 30.0, "s, per placement or physics call"
+        ))
         reset_timeout = float(declare_node_parameter(
             self, "reset_timeout", 300.0, "s, per scene reset (preprocesses meshes on a cold cache)"
         ))
         group = ReentrantCallbackGroup()
-        self.reset_caller = ServiceCaller(self, ResetScene, "/packing/reset_scene", "sim_node", reset_timeout, group)
+        self.reset_caller = ServiceCaller(self, ResetScene, "packing/reset_scene", "sim_node", reset_timeout, group)
         self.apply_caller = ServiceCaller(
-            self, ApplyPlacement, "/packing/apply_placement", "sim_node", call_timeout, group
+            self, ApplyPlacement, "packing/apply_placement", "sim_node", self.call_timeout, group
+        )
+        self.release_caller = ServiceCaller(
+            self, ReleaseScene, "packing/release_scene", "sim_node", RELEASE_TIMEOUT, group
         )
         self.worker_caller = ServiceCaller(
-            self, PlanPlacement, "/packing/plan_placement", "worker_node", call_timeout, group
+            self, PlanPlacement, "packing/plan_placement", "worker_node", self.call_timeout, group
         )
-        self.placement_publisher = self.create_publisher(Placement, "/packing/planned_placements", 100)
-        self.plan_publisher = self.create_publisher(PlacementArray, "/packing/plan", LATCHED_QOS)
-        self.marker_publisher = self.create_publisher(MarkerArray, "/packing/markers", LATCHED_QOS)
+        self.placement_publisher = self.create_publisher(Placement, "packing/planned_placements", 100)
+        self.plan_publisher = self.create_publisher(PlacementArray, "packing/plan", LATCHED_QOS)
+        self.marker_publisher = self.create_publisher(MarkerArray, "packing/markers", LATCHED_QOS)
         self.planning = threading.Lock()
-        self.create_service(PlanPacking, "/plan_packing", self.on_plan_packing, callback_group=group)
-        self.create_service(SelectObject, "/packing/select_object", self.on_select_object, callback_group=group)
-        self.get_logger().info("ready: /plan_packing, /packing/select_object")
+        self.cancellation: Cancellation | None = None  # the running plan's
+        self.create_service(PlanPacking, "plan_packing", self.on_plan_packing, callback_group=group)
+        self.create_service(SelectObject, "packing/select_object", self.on_select_object, callback_group=group)
+        self.pack_server = ActionServer(
+            self, Pack, "pack", execute_callback=self.on_pack, goal_callback=lambda goal: GoalResponse.ACCEPT,
+            cancel_callback=lambda goal_handle: CancelResponse.ACCEPT, callback_group=group,
+        )
+        self.get_logger().info("ready: plan_packing, pack (action), packing/select_object")
+
+    def cancel_work(self, reason: str) -> None:
+        """Stop the running plan at its next call (run_node calls this on SIGINT/SIGTERM)."""
+        if self.cancellation is not None:
+            self.cancellation.cancel(reason)
 
     @service_callback("select_object", (MessageValidationError, HeightmapError, PlanRequestError))
     def on_select_object(self, request: SelectObject.Request, response: SelectObject.Response) -> SelectObject.Response:
@@ -200,6 +236,10 @@ class ManagerNode(Node):
         candidates = [catalog_instance(views) for views in request.candidates]
         if not candidates:
             raise PlanRequestError("no candidates: send the objects still waiting to be packed")
+        if len(candidates) > self.config.limits.max_items:
+            raise PlanRequestError(
+                f"{len(candidates)} candidates; the limit is {self.config.limits.max_items} (limits.max_items)"
+            )
         ids = [c.instance_id for c in candidates]
         if len(set(ids)) != len(ids):
             raise PlanRequestError(f"candidate object ids must be unique, got {ids}")
@@ -212,50 +252,121 @@ class ManagerNode(Node):
 
     @service_callback("plan_packing", PLAN_ERRORS)
     def on_plan_packing(self, request: PlanPacking.Request, response: PlanPacking.Response) -> PlanPacking.Response:
-        if not self.planning.acquire(blocking=False):
+        plan = self.run_plan(request, Cancellation())
+        if plan is None:
             return failed_response(self, response, "plan_packing: busy with another plan; call again when it is answered")
+        plan_to_response(plan, response)
+        return response
+
+    def on_pack(self, goal_handle) -> Pack.Result:
+        """The pack action: plan_packing's plan with feedback per placement; a cancel ends it early."""
+        result = Pack.Result()
+        with working(self):
+            cancellation = Cancellation()
+            cancellation.watch(lambda: "cancelled by the client" if goal_handle.is_cancel_requested else "")
+
+            def feedback(placed: PlannedPlacement, plan: PackingPlan) -> None:
+                goal_handle.publish_feedback(Pack.Feedback(
+                    placement=placement_to_msg(placed), placed=len(plan.placements), total=plan.items,
+                ))
+
+            try:
+                plan = self.run_plan(goal_handle.request, cancellation, feedback)
+                if plan is None:
+                    result.success, result.message = False, "pack: busy with another plan; send the goal again later"
+                else:
+                    plan_to_response(plan, result)
+            except PLAN_ERRORS as err:
+                result.success, result.message = False, f"pack: {err}"
+            except Exception as err:  # noqa: BLE001 - a goal must get a result, never kill the node
+                self.get_logger().error(traceback.format_exc())
+                result.success, result.message = False, f"pack: internal error ({type(err).__name__}: {err})"
+            if goal_handle.is_cancel_requested:
+                goal_handle.canceled()
+            elif result.success:
+                goal_handle.succeed()
+            else:
+                goal_handle.abort()
+            return result
+
+    def run_plan(
+        self, request, cancellation: Cancellation, on_placement: PlacementCallback | None = None
+    ) -> PackingPlan | None:
+        """Check and plan a PlanPacking request or Pack goal, publish it; None when another plan runs."""
+        if not self.planning.acquire(blocking=False):
+            return None
         callers = (self.reset_caller, self.worker_caller, self.apply_caller)
         for caller in callers:
             caller.reset_statistics()
         try:
-            method, spec = checked_plan_request(request, self.default_method)
-            plan = self.plan(method, spec, request)
-            plan_to_response(plan, response)
+            method, spec = checked_plan_request(request, self.default_method, self.config)
+            if request.time_budget > 0:
+                cancellation.deadline = time.monotonic() + request.time_budget
+            self.cancellation = cancellation
+            plan = self.plan(method, spec, cancellation, on_placement)
         finally:
+            self.cancellation = None
             self.planning.release()
         stamp = self.get_clock().now().to_msg()
         self.plan_publisher.publish(placements_to_array(plan.placements, BOX_FRAME, stamp))
         self.marker_publisher.publish(plan_markers(plan.placements, self.config.box, stamp))
-        self.get_logger().info(f"{response.message}; {', '.join(caller.time_report() for caller in callers)}")
-        return response
-
-    def plan(self, method: str, spec: CaseSpec, request: PlanPacking.Request) -> PackingPlan:
-        """Reset sim_node's scene to the spec's case and run the episode over the services."""
-        reset = ResetScene.Request(
-            object_names=list(spec.object_names), object_set=spec.object_set, items=spec.items, seed=spec.seed,
-            mesh_paths=list(spec.mesh_paths), mesh_scale=spec.mesh_scale, skip_views=True,  # heuristics need no views
-        )
-        scene = self.reset_caller.call(reset)
-        if not scene.success:
-            raise RemoteRequestError(f"sim_node: {scene.message}")
-        objects = {views.object_id: views for views in scene.catalog.objects}
-        case = [catalog_instance(views) for views in scene.catalog.objects]
-        sequence_name, placement_name = method_parts(method)
-        try:
-            sequence = self.sequences.factory(sequence_name)(self.config, spec.seed)
-        except CheckpointError as err:
-            raise PlanRequestError(str(err)) from err
-        simulator = RemoteSimulator(self.apply_caller, image_to_heightmap(scene.box_heightmap), objects)
-        placer = RemotePlacer(self.worker_caller, objects, placement_name, spec.seed, uuid.uuid4().hex)
-        plan = PackingPlan(method=method, set_name=set_name_of(spec), seed=spec.seed, items=len(case))
-        deadline = time.monotonic() + request.time_budget if request.time_budget > 0 else None
-        plan, _ = run_episode(
-            case, sequence, placer, simulator, self.config, plan,
-            on_placement=lambda placed: self.placement_publisher.publish(placement_to_msg(placed)),
-            deadline=deadline,
+        self.get_logger().info(
+            f"{plan.interrupted or 'planned'}: {len(plan.placements)} placements; "
+            f"{', '.join(caller.time_report() for caller in callers)}"
         )
         return plan
 
+    def plan(
+        self, method: str, spec: CaseSpec, cancellation: Cancellation, on_placement: PlacementCallback | None = None,
+    ) -> PackingPlan:
+        """Reset (and hold) sim_node's scene to the spec's case and run the episode over the services."""
+        plan_id = f"manager_node plan {uuid.uuid4().hex[:8]}"
+        reset = ResetScene.Request(
+            object_names=list(spec.object_names), object_set=spec.object_set, items=spec.items, seed=spec.seed,
+            mesh_paths=list(spec.mesh_paths), mesh_scale=spec.mesh_scale, skip_views=True,  # heuristics need no views
+            holder=plan_id, hold_timeout=max(MIN_HOLD_S, 3 * self.call_timeout),
+        )
+        scene = self.reset_caller.call(reset, cancellation=cancellation)
+        if not scene.success:
+            raise RemoteRequestError(f"sim_node: {scene.message}")
+        try:
+            objects = {views.object_id: views for views in scene.catalog.objects}
+            case = [catalog_instance(views) for views in scene.catalog.objects]
+            sequence_name, placement_name = method_parts(method)
+            try:
+                sequence = self.sequences.factory(sequence_name)(self.config, spec.seed)
+            except CheckpointError as err:
+                raise PlanRequestError(str(err)) from err
+            simulator = RemoteSimulator(
+                self.apply_caller, image_to_heightmap(scene.box_heightmap), objects, scene.scene_id, cancellation
+            )
+            placer = RemotePlacer(self.worker_caller, objects, placement_name, spec.seed, uuid.uuid4().hex,
+                                  cancellation)
+            plan = PackingPlan(method=method, set_name=set_name_of(spec), seed=spec.seed,
+                               items=len(case) + len(scene.skipped))
+            plan.skipped = [{"object_id": -1, "name": item.name, "reason": item.reason} for item in scene.skipped]
+
+            def placed(placement: PlannedPlacement) -> None:
+                self.placement_publisher.publish(placement_to_msg(placement))
+                if on_placement is not None:
+                    on_placement(placement, plan)
+
+            plan, _ = run_episode(
+                case, sequence, placer, simulator, self.config, plan, on_placement=placed,
+                deadline=cancellation.deadline,
+            )
+            return plan
+        finally:
+            self._release(scene.scene_id)
+
+    def _release(self, scene_id: str) -> None:
+        """End this plan's hold on the scene (best effort: a hold also lapses by itself)."""
+        try:
+            answer = self.release_caller.call(ReleaseScene.Request(scene_id=scene_id))
+            if not answer.success:
+                self.get_logger().warning(f"release_scene: {answer.message}")
+        except RemoteCallError as err:
+            self.get_logger().warning(f"release_scene: {err}")
 
 
 def main(args: list[str] | None = None) -> None:

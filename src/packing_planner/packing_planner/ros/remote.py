@@ -1,10 +1,12 @@
 """ROS service clients behind the episode's Placer and EpisodeSimulator protocols.
 
 The manager runs the same `run_episode` loop as `packing plan`, with placement
-decided by worker_node (/packing/plan_placement) and physics done by sim_node
-(/packing/apply_placement). Every call has a timeout; a node that does not
-answer raises RemoteCallError naming it, which run_episode lets through, so the
-episode ends instead of waiting on a dead node. sim_node refusing one placement
+decided by worker_node (packing/plan_placement) and physics done by sim_node
+(packing/apply_placement). Every call has a timeout; a node that does not
+answer raises RemoteCallError naming it, an EpisodeInterrupted: the episode
+ends with the placements made so far instead of waiting on a dead node. A
+call also ends early when its Cancellation is set (a cancelled goal, the node
+shutting down) or the plan's deadline passes. sim_node refusing one placement
 (RemoteSimulationError) only leaves that object out, as a failed simulation does
 in-process.
 Poses are box-frame poses (origin at the inner bottom corner, z up) of an
@@ -15,7 +17,7 @@ from __future__ import annotations
 import math
 import threading
 import time
-from typing import Any
+from typing import Any, Callable
 
 import numpy as np
 from packing_msgs.msg import ObjectViews, Placement
@@ -26,14 +28,49 @@ from packing_sim.object_model import ObjectInstance, ObjectModel
 from packing_sim.pose_math import rotation_angle_between
 from packing_sim.simulator import PlacementOutcome, SimulationError
 
-from packing_planner.evaluation.episode import PlacementDecision
+from packing_planner.evaluation.episode import EpisodeInterrupted, PlacementDecision
+
+POLL_S = 0.05  # how often a waiting call looks at its cancellation and deadline
 
 
-class RemoteCallError(RuntimeError):
+class RemoteCallError(EpisodeInterrupted):
     """A node did not answer a service call in time (not running, crashed or stuck)."""
 
 
-class RemoteRequestError(RuntimeError):
+class Cancellation:
+    """Why the calls of one plan must stop now ("" while they may go on), and its deadline.
+
+    `cancel(reason)` is thread-safe: a cancelled goal or a shutting-down node sets
+    it, and every call waiting for an answer ends within POLL_S.
+    """
+
+    def __init__(self, deadline: float | None = None) -> None:
+        self.deadline = deadline  # time.monotonic() after which calls stop (the plan's time budget)
+        self._reason = ""
+        self._lock = threading.Lock()
+        self._watched: list[Callable[[], str]] = []
+
+    def cancel(self, reason: str) -> None:
+        with self._lock:
+            self._reason = self._reason or reason
+
+    def watch(self, reason_now: Callable[[], str]) -> None:
+        """Also cancel when `reason_now()` returns a reason (polled by check; e.g. a goal's cancel request)."""
+        self._watched.append(reason_now)
+
+    def check(self) -> None:
+        """EpisodeInterrupted when cancelled (failed) or past the deadline (cut short)."""
+        for reason_now in self._watched:
+            reason = reason_now()
+            if reason:
+                self.cancel(reason)
+        if self._reason:
+            raise EpisodeInterrupted(self._reason)
+        if self.deadline is not None and time.monotonic() > self.deadline:
+            raise EpisodeInterrupted("time budget exhausted", failed=False)
+
+
+class RemoteRequestError(EpisodeInterrupted):
     """A node answered a service call with success=false; the text is its message."""
 
 
@@ -53,23 +90,37 @@ class ServiceCaller:
         self.calls = 0  # answered calls, and the wall seconds they took (see time_report)
         self.seconds = 0.0
 
-    def call(self, request: Any, timeout: float | None = None) -> Any:
-        """The response, or RemoteCallError when the service is missing or silent for `timeout` s."""
+    def call(self, request: Any, timeout: float | None = None, cancellation: Cancellation | None = None) -> Any:
+        """The response, or RemoteCallError when the service is missing or silent for `timeout` s.
+
+        With a `cancellation`, EpisodeInterrupted as soon as it is cancelled or its deadline passes.
+        """
         timeout = self.timeout if timeout is None else timeout
-        if not self.client.service_is_ready() and not self.client.wait_for_service(timeout_sec=timeout):
-            raise RemoteCallError(
-                f"{self.node_name} is not running: {self.service_name} was not available within {timeout:g} s"
-            )
+        cancellation = cancellation or Cancellation()
+        cancellation.check()
+        start = time.monotonic()
+        while not self.client.service_is_ready():
+            if time.monotonic() - start > timeout:
+                raise RemoteCallError(
+                    f"{self.node_name} is not running: {self.service_name} was not available within {timeout:g} s"
+                )
+            self.client.wait_for_service(timeout_sec=POLL_S)
+            cancellation.check()
         answered = threading.Event()
         start = time.perf_counter()
         future = self.client.call_async(request)
         future.add_done_callback(lambda _: answered.set())
-        if not answered.wait(timeout):
-            self.client.remove_pending_request(future)
-            raise RemoteCallError(
-                f"{self.node_name} did not answer {self.service_name} within {timeout:g} s "
-                "(call_timeout); it may have crashed or be stuck"
-            )
+        while not answered.wait(POLL_S):
+            try:
+                cancellation.check()
+                if time.perf_counter() - start > timeout:
+                    raise RemoteCallError(
+                        f"{self.node_name} did not answer {self.service_name} within {timeout:g} s "
+                        "(call_timeout); it may have crashed or be stuck"
+                    )
+            except EpisodeInterrupted:
+                self.client.remove_pending_request(future)
+                raise
         if future.exception() is not None:
             raise RemoteCallError(f"{self.service_name} call to {self.node_name} failed: {future.exception()}")
         self.calls += 1
@@ -135,12 +186,13 @@ class RemotePlacer:
     """Placer: asks worker_node for each decision, sending the object's catalog entry."""
 
     def __init__(self, worker: ServiceCaller, objects: dict[int, ObjectViews], placement_policy: str, seed: int,
-                 episode_id: str) -> None:
+                 episode_id: str, cancellation: Cancellation) -> None:
         self.worker = worker
         self.objects = objects
         self.placement_policy = placement_policy
         self.seed = seed
         self.episode_id = episode_id
+        self.cancellation = cancellation
 
     def decide(self, box_heightmap: np.ndarray, instance: ObjectInstance) -> PlacementDecision | None:
         """The worker's decision (its action is None: the message carries the pose and orientation only)."""
@@ -150,7 +202,7 @@ class RemotePlacer:
         request.placement_policy = self.placement_policy
         request.seed = self.seed
         request.episode_id = self.episode_id
-        response = self.worker.call(request)
+        response = self.worker.call(request, cancellation=self.cancellation)
         if not response.success:
             raise RemoteRequestError(f"worker_node: {response.message}")
         if not response.found:
@@ -165,9 +217,12 @@ class RemotePlacer:
 class RemoteSimulator:
     """EpisodeSimulator: physics by sim_node; scan_heightmap gives the heightmap of its last answer."""
 
-    def __init__(self, sim: ServiceCaller, box_heightmap: np.ndarray, objects: dict[int, ObjectViews]) -> None:
+    def __init__(self, sim: ServiceCaller, box_heightmap: np.ndarray, objects: dict[int, ObjectViews],
+                 scene_id: str, cancellation: Cancellation) -> None:
         self.sim = sim
         self.objects = objects
+        self.scene_id = scene_id  # the held scene these placements are for
+        self.cancellation = cancellation
         self._box_heightmap = box_heightmap
 
     def place(self, instance: ObjectInstance, position: np.ndarray, quaternion) -> PlacementOutcome:
@@ -177,7 +232,8 @@ class RemoteSimulator:
             object_id=instance.instance_id, object_name=catalog_entry.name, mesh_path=catalog_entry.mesh_path,
             scale=catalog_entry.scale, pose=pose_to_msg(position, quaternion),
         )
-        response = self.sim.call(request)
+        request.scene_id = self.scene_id
+        response = self.sim.call(request, cancellation=self.cancellation)
         if not response.success:
             raise RemoteSimulationError(f"sim_node: {response.message}")
         self._box_heightmap = image_to_heightmap(response.box_heightmap)

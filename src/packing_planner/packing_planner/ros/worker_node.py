@@ -1,14 +1,18 @@
 """worker_node: the placement policy behind a ROS service.
 
 Service
-  /packing/plan_placement  packing_msgs/srv/PlanPlacement: the box heightmap and one
+  packing/plan_placement   packing_msgs/srv/PlanPlacement: the box heightmap and one
                            object (its catalog entry) in, a box-frame pose of the
                            object's canonical origin out (origin at the inner bottom
                            corner of the box, z up), or found=false when it fits nowhere
+                           (an object larger than the box in every axis-aligned
+                           orientation is answered so at once); a scale outside
+                           limits.min_scale..max_scale is refused
 Parameters
-  config_file and every PackingConfig field (see packing_sim.ros_config);
+  config_file and the fields of the config sections it reads (box, orientations, heightmaps,
+  heuristics, objective, limits; see packing_sim.ros_config);
   placement_policy (hm | stable-hm | packit | random | random-legal, or a learned one): used when a
-  request names none; heightmap_cache_size: objects whose per-orientation heightmaps are kept (LRU);
+  request names none; heightmap_cache_mb: megabytes of per-orientation object heightmaps kept (LRU);
   worker_checkpoint: the checkpoint of a learned placement_policy, read once at start (empty for a
   heuristic).
 """
@@ -24,7 +28,7 @@ from rclpy.node import Node
 
 from packing_msgs_py import MessageValidationError, image_to_heightmap, pose_to_msg
 from packing_sim.node_runner import run_node, service_callback
-from packing_sim.config import ConfigError
+from packing_sim.config import BoxSpec, ConfigError
 from packing_planner.settings import PackingConfig
 from packing_sim.object_model import ObjectInstance
 from packing_sim.object_views import ObjectHeightmapError
@@ -44,6 +48,7 @@ from packing_planner.policies.methods import (
 )
 from packing_planner.ros.remote import catalog_instance
 
+WORKER_SECTIONS = ("box", "orientations", "heightmaps", "heuristics", "objective", "limits")  # what it reads
 EPISODE_POLICIES = 16  # (episode, policy, seed) instances kept, so random draws continue per episode
 
 
@@ -59,11 +64,11 @@ class PlacementWorker:
     """
 
     def __init__(
-        self, config: PackingConfig, default_policy: str, cache_size: int = 200, checkpoint: str | None = None
+        self, config: PackingConfig, default_policy: str, cache_mb: float = 256.0, checkpoint: str | None = None
     ) -> None:
         self.config = config
         self.policies = NodePolicies("placement", node_placements(), default_policy, checkpoint)
-        self.cache_size = max(1, cache_size)
+        self.cache_bytes = max(0.0, cache_mb) * 1e6
         self._orientations = orientation_set(config.orientations)
         self._heightmaps: OrderedDict[tuple[str, float], list[OrientedHeightmaps]] = OrderedDict()
         self._policies: OrderedDict[tuple[str, str, int], PlacementPolicy] = OrderedDict()
@@ -77,6 +82,9 @@ class PlacementWorker:
         center_of_mass: of the scaled instance, canonical frame, as the catalog gives it.
         """
         policy = self.policy(policy_name or self.policies.default, seed, episode_id)
+        self.check_size(instance)
+        if not fits_the_box(instance.extents, self.config.box):
+            return None
         maps = {instance.instance_id: self.heightmaps(instance, center_of_mass)}
         return PolicyPlacer(policy, maps, self.config.box.pixel_size).decide(box_heightmap, instance)
 
@@ -89,8 +97,21 @@ class PlacementWorker:
         except (MessageValidationError, HeightmapError) as err:
             raise PlacementRequestError(f"box_heightmap: {err}") from err
 
+    def check_size(self, instance: ObjectInstance) -> None:
+        """PlacementRequestError when the instance's scale is outside limits.min_scale..max_scale."""
+        limits = self.config.limits
+        if not limits.min_scale <= instance.scale <= limits.max_scale:
+            raise PlacementRequestError(
+                f"object {instance.instance_id}: scale {instance.scale:g} is outside {limits.min_scale:g}.."
+                f"{limits.max_scale:g} (limits.min_scale, limits.max_scale)"
+            )
+
+    def cached_bytes(self) -> int:
+        """Bytes of the cached object heightmaps."""
+        return sum(_maps_bytes(maps) for maps in self._heightmaps.values())
+
     def heightmaps(self, instance: ObjectInstance, center_of_mass: np.ndarray) -> list[OrientedHeightmaps]:
-        """Per-orientation heightmaps of an instance, computed once per (mesh_path, scale)."""
+        """Per-orientation heightmaps of an instance, computed once per (mesh_path, scale), kept within cache_mb."""
         key = (instance.model.mesh_path, instance.scale)
         if key in self._heightmaps:
             self._heightmaps.move_to_end(key)
@@ -104,8 +125,10 @@ class PlacementWorker:
             center_of_mass,
         )
         self._heightmaps[key] = maps
-        if len(self._heightmaps) > self.cache_size:
+        while len(self._heightmaps) > 1 and self.cached_bytes() > self.cache_bytes:
             self._heightmaps.popitem(last=False)
+        if self.cached_bytes() > self.cache_bytes:  # this one alone is over the budget: not kept
+            self._heightmaps.pop(key)
         return maps
 
     def policy(self, name: str, seed: int, episode_id: str) -> PlacementPolicy:
@@ -129,25 +152,34 @@ class PlacementWorker:
         return self._policies[key]
 
 
+def fits_the_box(extents, box: BoxSpec) -> bool:
+    """Whether a box of these extents fits the box in some axis-aligned orientation (sides sorted)."""
+    return all(side <= limit for side, limit in zip(sorted(extents), sorted((box.length, box.width, box.height))))
+
+
+def _maps_bytes(maps: list[OrientedHeightmaps]) -> int:
+    return sum(array.nbytes for oriented in maps for array in (oriented.top, oriented.bottom))
+
+
 class WorkerNode(Node):
     """ROS front of PlacementWorker (see the module docstring)."""
 
     def __init__(self) -> None:
         super().__init__("worker_node")
-        config = declare_config_parameters(self, PackingConfig)
+        config = declare_config_parameters(self, PackingConfig, sections=WORKER_SECTIONS)
         policy = declare_node_parameter(
             self, "placement_policy", "hm",
             f"placement policy when a request names none: {', '.join(node_placements())}",
         )
-        cache_size = declare_node_parameter(
-            self, "heightmap_cache_size", 200, "objects whose per-orientation heightmaps are cached (LRU)"
+        cache_mb = declare_node_parameter(
+            self, "heightmap_cache_mb", 256.0, "megabytes of per-orientation object heightmaps cached (LRU)"
         )
         checkpoint = declare_node_parameter(
             self, "worker_checkpoint", "", "checkpoint of a learned placement_policy (read once at start)"
         )
-        self.worker = PlacementWorker(config, policy, cache_size, checkpoint)
-        self.create_service(PlanPlacement, "/packing/plan_placement", self.on_plan_placement)
-        self.get_logger().info(f"ready: /packing/plan_placement (default policy {policy})")
+        self.worker = PlacementWorker(config, policy, cache_mb, checkpoint)
+        self.create_service(PlanPlacement, "packing/plan_placement", self.on_plan_placement)
+        self.get_logger().info(f"ready: packing/plan_placement (default policy {policy})")
 
     @service_callback("plan_placement", (PlacementRequestError, MessageValidationError, ObjectHeightmapError))
     def on_plan_placement(
