@@ -16,7 +16,19 @@ DEPS_STAMP := $(VENV)/.deps-installed
 MSGS_STAMP := $(VENV)/.msgs-installed
 PKGS_STAMP := $(VENV)/.pkgs-installed
 
-.PHONY: venv demo test bench clean
+# The engine tests (no ROS, no torch) also run on the oldest library versions supported: those of
+# Ubuntu 24.04, the ros:jazzy image (requirements-oldest.txt). The golden-plan test is left out
+# there: near-tie choices move with qhull's and OpenCV's last digits, so its plans are pinned to
+# requirements.txt's versions.
+OLDEST       := .venv-oldest
+OLDEST_STAMP := $(OLDEST)/.deps-installed
+OLDEST_TESTS := test/test_bottom_levels.py test/test_box_scan.py test/test_case_spec.py test/test_config.py \
+                test/test_landing.py test/test_metrics.py test/test_object_heightmaps.py \
+                test/test_object_library.py test/test_orientations.py test/test_physics_teachers.py \
+                test/test_policies.py test/test_pose_math.py test/test_sequence_teacher.py \
+                test/test_simulator.py test/test_episode.py test/test_benchmark.py
+
+.PHONY: venv demo test test-oldest bench clean
 
 venv: $(PKGS_STAMP)
 
@@ -38,11 +50,19 @@ $(PKGS_STAMP): $(DEPS_STAMP) $(MSGS_STAMP) $(PKG_SOURCES)
 demo: venv
 	$(VENV)/bin/packing demo
 
-test: venv
+test: venv test-oldest
 	$(PY) -m pytest -q test
+
+$(OLDEST_STAMP): requirements-oldest.txt
+	@test -x $(OLDEST)/bin/python || $(PYTHON) -m venv $(OLDEST)
+	$(OLDEST)/bin/python -m pip install -q -r requirements-oldest.txt
+	@touch $@
+
+test-oldest: $(OLDEST_STAMP)
+	$(OLDEST)/bin/python -m pytest -q -p no:cacheprovider $(OLDEST_TESTS) -k "not unchanged_by_the_policy_seam"
 
 bench: venv
 	$(VENV)/bin/packing bench-kernels
 
 clean:
-	rm -rf $(VENV) build
+	rm -rf $(VENV) $(OLDEST) build

@@ -450,10 +450,12 @@ def analytic_episode(shapes, method, config=SEAM_CONFIG, sequence=None, simulato
 def test_heuristic_plans_are_unchanged_by_the_policy_seam(shapes, method):
     placements, skipped, objective = EXPECTED_PLANS[method]
     plan = analytic_episode(shapes, method)
-    assert [(p.object_id, p.orientation_index, *(round(v, 6) for v in p.position), round(p.score, 6))
-            for p in plan.placements] == placements
+    assert [(p.object_id, p.orientation_index, *(round(v, 6) for v in p.position)) for p in plan.placements] == [
+        placement[:-1] for placement in placements]
+    # HM's scores are float32 sums (OpenCV): the last digits differ between OpenCV versions
+    assert [p.score for p in plan.placements] == pytest.approx([placement[-1] for placement in placements], rel=1e-6)
     assert [(s["object_id"], s["reason"]) for s in plan.skipped] == skipped
-    assert round(plan.metrics.objective, 9) == objective
+    assert plan.metrics.objective == pytest.approx(objective, abs=1e-9)
 
 
 @pytest.mark.parametrize("method", ["stable-hm", "random"])

@@ -12,6 +12,7 @@ setup(
         ("share/ament_index/resource_index/packages", ["resource/" + PACKAGE]),
         ("share/" + PACKAGE, ["package.xml"]),
         ("share/" + PACKAGE + "/launch", ["launch/packing.launch.py"]),
+        ("share/" + PACKAGE + "/config", ["config/packing.yaml", "config/train_manager.yaml", "config/train_worker.yaml"]),
     ],
     install_requires=["setuptools"],
     zip_safe=False,  # the shipped checkpoints are read as files

@@ -47,7 +47,7 @@ def euler_to_matrix(roll: float, pitch: float, yaw: float) -> np.ndarray:
 
 def matrix_to_quaternion(rotation: np.ndarray) -> tuple[float, float, float, float]:
     """(x, y, z, w) of a rotation matrix, signed so that w >= 0 (if w = 0: first nonzero > 0)."""
-    quaternion = Rotation.from_matrix(rotation).as_quat()
+    quaternion = Rotation.from_matrix(np.array(rotation)).as_quat()  # a copy: scipy < 1.12 rejects read-only input
     quaternion[np.abs(quaternion) < _SNAP_TOLERANCE] = 0.0
     leading = quaternion[3] if quaternion[3] != 0.0 else quaternion[np.flatnonzero(quaternion)[0]]
     if leading < 0:
