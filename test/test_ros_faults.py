@@ -7,7 +7,10 @@ from __future__ import annotations
 
 import io
 import os
+import re
 import signal
+import subprocess
+import sys
 import threading
 import time
 from pathlib import Path
@@ -152,6 +155,29 @@ def test_the_suite_starts_and_stops_cleanly_again_and_again_idle_and_with_a_plan
         start = time.monotonic()
         codes = stop_suite(running)
         assert time.monotonic() - start < 3.0 and set(codes.values()) == {0}, (cycle, codes, running.logs())
+
+
+def test_packing_bringup_restarts_a_crashed_node_and_exits_1_when_one_crashed(mesh_paths):
+    parameters = [arg for name, value in NODE_PARAMETERS.items() for arg in ("-p", f"{name}:={value}")]
+    bringup = subprocess.Popen(
+        [sys.executable, "-m", "packing_planner.cli", "bringup", *parameters], env=node_env(domain_id(5)),
+        stdout=subprocess.PIPE, stderr=subprocess.PIPE, text=True,
+    )
+    try:
+        ready = bringup.stdout.readline()
+        assert "packing bringup: ready" in ready, ready + bringup.stderr.read(2000)
+        worker = int(re.search(r"worker_node pid (\d+)", ready).group(1))
+        os.kill(worker, signal.SIGKILL)
+        for line in bringup.stderr:
+            if "restarted worker_node" in line:
+                break
+        bringup.send_signal(signal.SIGTERM)
+        code = bringup.wait(timeout=20.0)
+        rest = bringup.stderr.read()
+    finally:
+        if bringup.poll() is None:
+            bringup.kill()
+    assert code == 1 and "1 node crash(es) while up: worker_node (code -9)" in rest, rest
 
 
 # --- one suite per namespace and domain ---------------------------------------------------------------

@@ -1,6 +1,6 @@
 """`packing`: command-line entry point of the suite.
 
-Subcommands: objects, plan, benchmark, bench-kernels, demo; and for the ROS nodes:
+Subcommands: objects, plan, execute, benchmark, label, train, bench-kernels, demo; and for the ROS nodes:
 bringup, call, send-goal, echo, bench-ros.
 """
 from __future__ import annotations
@@ -96,6 +96,42 @@ def cmd_plan(args: argparse.Namespace) -> int:
     print(f"plan written to {json_path.resolve()}")
     if png_path:
         print(f"picture written to {png_path.resolve()}")
+    return 0
+
+
+def cmd_execute(args: argparse.Namespace) -> int:
+    from packing_planner.evaluation.cases import prepare_case
+    from packing_planner.evaluation.plan_execution import check_case, execute_plan, read_plan, write_report
+
+    config = _config(args)
+    plan = read_plan(args.plan)
+    args.set = plan["set_name"]
+    _pool, models = _load(config, args)
+    instances = check_case(plan, prepare_case(config, models, plan["items"], plan["seed"], workers=args.workers))
+
+    def show(done) -> None:
+        error = "" if done.position_error_m is None else (
+            f", error {100 * done.position_error_m:.1f} cm / {done.angle_error_rad:.2f} rad")
+        print(f"  step {done.step:2d} object {done.object_id:3d}: {'reachable' if done.reachable else 'UNREACHABLE'}"
+              f"{error}, {'stable' if done.stable else 'not stable'}"
+              f"{', collisions: ' + '; '.join(done.collisions) if done.collisions else ''} ({done.time_s:.1f} s)",
+              flush=True)
+
+    from packing_sim.arm import ArmError
+
+    try:
+        report = execute_plan(plan, instances, config, gif=args.gif, png=args.png, progress=show)
+    except ArmError as err:
+        print(f"packing execute: error: {err}", file=sys.stderr)
+        return 2
+    summary = report.summary()
+    print(f"executed {summary['placements']} placements: {summary['reachable']} reachable, "
+          f"{summary['within_tolerance']} within tolerance, {summary['collisions']} with collisions, "
+          f"{summary['time_s']:.1f} s")
+    print(f"report written to {write_report(args.json, report).resolve()}")
+    for kind, path in (("GIF", args.gif), ("picture", args.png)):
+        if path:
+            print(f"{kind} written to {Path(path).resolve()}")
     return 0
 
 
@@ -332,6 +368,14 @@ def build_parser() -> argparse.ArgumentParser:
     p.add_argument("--png", default="plan.png")
     _add_common(p)
     p.set_defaults(func=cmd_plan)
+
+    p = sub.add_parser("execute", help="carry out a plan.json with the simulated UR5; write exec.json, a GIF, a PNG")
+    p.add_argument("--plan", required=True, help="a plan written by `packing plan --json`")
+    p.add_argument("--json", default="exec.json")
+    p.add_argument("--gif", help="animation of the arm at work")
+    p.add_argument("--png", help="picture of the box after execution")
+    _add_common(p)
+    p.set_defaults(func=cmd_execute)
 
     p = sub.add_parser("benchmark", help="compare methods on seeded cases (the paper's tables)")
     p.add_argument("--set", default="easy", choices=("easy", "hard", "all"))

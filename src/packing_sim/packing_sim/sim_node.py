@@ -60,6 +60,7 @@ LATCHED_QOS = QoSProfile(depth=1, durability=DurabilityPolicy.TRANSIENT_LOCAL, r
 
 
 DEFAULT_HOLD_TIMEOUT = 60.0  # s without a call after which a plan's hold on the scene lapses
+PLAN_SEPARATOR = " plan "  # a holder is "OWNER plan ID": a reset by the same owner replaces its own hold
 
 
 class SceneError(ValueError):
@@ -82,9 +83,12 @@ class Scene:
     hold_timeout: float = DEFAULT_HOLD_TIMEOUT
     last_call: float = field(default_factory=time.monotonic)
 
-    def held_against(self, scene_id: str) -> bool:
-        """Whether a call naming `scene_id` must be refused: a live hold it does not belong to."""
+    def held_against(self, scene_id: str, holder: str = "") -> bool:
+        """Whether a call naming `scene_id` (or a reset by `holder`) must be refused: a live hold
+        it does not belong to. The owner of a hold may reset over it (its next plan)."""
         if not self.holder or time.monotonic() - self.last_call > self.hold_timeout:
+            return False
+        if holder and holder.split(PLAN_SEPARATOR)[0] == self.holder.split(PLAN_SEPARATOR)[0]:
             return False
         return scene_id != self.scene_id
 
@@ -123,22 +127,22 @@ class PackingScene:
         A non-empty `holder` holds the new scene (see the module docstring);
         SceneError while another holder's hold is live.
         """
-        self.check_not_held("reset the scene")
+        self.check_not_held("reset the scene", holder=holder)
         if not (hold_timeout >= 0 and np.isfinite(hold_timeout)):
             raise SceneError(f"hold_timeout must be 0 (the default, {DEFAULT_HOLD_TIMEOUT:g} s) or positive seconds, "
                              f"got {hold_timeout}")
         instances, errors = build_case(self.config, spec, workers=self.workers)
-        self.check_not_held("reset the scene")  # a plan may have taken the scene while the meshes loaded
+        self.check_not_held("reset the scene", holder=holder)  # a plan may have taken it while the meshes loaded
         self.close()
         simulator = PackingSimulator(self.config.box, self.config.sim)
         self.scene = Scene(simulator, {instance.instance_id: instance for instance in instances}, holder=holder,
                            hold_timeout=hold_timeout or DEFAULT_HOLD_TIMEOUT)
         return instances, errors, simulator.scan_heightmap()
 
-    def check_not_held(self, action: str, scene_id: str = "") -> None:
-        """SceneError when a plan holds the scene and `scene_id` is not its id."""
+    def check_not_held(self, action: str, scene_id: str = "", holder: str = "") -> None:
+        """SceneError when a plan holds the scene and neither `scene_id` nor `holder` belongs to it."""
         scene = self.scene
-        if scene is not None and scene.held_against(scene_id):
+        if scene is not None and scene.held_against(scene_id, holder):
             idle = time.monotonic() - scene.last_call
             raise SceneError(
                 f"cannot {action}: a plan ({scene.holder}) holds the scene; try again when it has ended "

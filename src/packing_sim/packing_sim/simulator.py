@@ -100,7 +100,7 @@ class PackingSimulator:
         pb.resetSimulation(physicsClientId=client)
         pb.setGravity(0.0, 0.0, -GRAVITY, physicsClientId=client)
         pb.setTimeStep(self._sim.time_step, physicsClientId=client)
-        build_box(client, self._box, self._sim.lateral_friction)
+        self._walls = build_box(client, self._box, self._sim.lateral_friction)
         self._bodies = {}
         self._scanner.clear()
 
@@ -112,12 +112,38 @@ class PackingSimulator:
         The object stays in the scene unless it fell out of the box (see the
         module docstring for that and for when it counts as inside).
         """
-        client = self._require_client()
         planned_position = np.asarray(position, dtype=float)
         if planned_position.shape != (3,):
             raise ValueError(f"position must be (x, y, z) in metres, got shape {planned_position.shape}")
         planned_quaternion = normalized_quaternion(quaternion)
-        body_id = self._create_body(instance, planned_position, planned_quaternion)
+        release_position = planned_position + np.array([0.0, 0.0, self._sim.release_clearance])
+        body_id = self.spawn(instance, release_position, planned_quaternion)
+        return self.settle_released(body_id, instance, planned_position, planned_quaternion)
+
+    @property
+    def client(self) -> int:
+        """The PyBullet client id (for collaborators that add to this world, such as the arm)."""
+        return self._require_client()
+
+    def scene_bodies(self) -> dict[int, str]:
+        """Body id -> name of the box's floor and walls and of every object left in the scene."""
+        names = {body: name for body, name in zip(self._walls, ("box floor", *(f"box wall {i}" for i in range(4))))}
+        names.update({body: f"object {b.instance.instance_id} ({b.instance.model.name})"
+                      for body, b in self._bodies.items()})
+        return names
+
+    def spawn(self, instance: ObjectInstance, position: np.ndarray, quaternion: Sequence[float]) -> int:
+        """A dynamic body of the instance with its canonical origin at a box-frame pose (not in the scene yet)."""
+        return self._create_body(instance, np.asarray(position, dtype=float), normalized_quaternion(quaternion))
+
+    def settle_released(
+        self, body_id: int, instance: ObjectInstance, planned_position: np.ndarray, planned_quaternion: Sequence[float]
+    ) -> PlacementOutcome:
+        """Let a released body (from spawn) settle and judge it against its planned pose; it joins the scene
+        unless it fell out of the box."""
+        client = self._require_client()
+        planned_position = np.asarray(planned_position, dtype=float)
+        planned_quaternion = normalized_quaternion(planned_quaternion)
         settle_time = self._settle(body_id)
 
         settled_position, settled_quaternion, rotation = self._canonical_pose(body_id, instance)
@@ -207,7 +233,7 @@ class PackingSimulator:
         return self._client
 
     def _create_body(self, instance: ObjectInstance, position: np.ndarray, quaternion: np.ndarray) -> int:
-        """A dynamic body whose link frame is the instance's canonical frame, released above the plan."""
+        """A dynamic body whose link frame is the instance's canonical frame, at the given pose."""
         client = self._require_client()
         model = instance.model
         mass = self._sim.object_density * instance.volume
@@ -229,12 +255,11 @@ class PackingSimulator:
         )
         if visual < 0:
             raise MeshError(model.mesh_path, "PyBullet cannot build a visual shape from this mesh")
-        release_position = position + np.array([0.0, 0.0, self._sim.release_clearance])
         body_id = pb.createMultiBody(
             baseMass=mass,
             baseCollisionShapeIndex=collision,
             baseVisualShapeIndex=visual,
-            basePosition=release_position.tolist(),  # link (canonical) frame
+            basePosition=position.tolist(),  # link (canonical) frame
             baseOrientation=quaternion.tolist(),
             baseInertialFramePosition=instance.center_of_mass.tolist(),
             physicsClientId=client,

@@ -18,6 +18,15 @@ from packing_msgs_py.plan import PackingPlan  # noqa: E402
 def save_plan_png(
     path: str | Path, rgb_view: np.ndarray, box_heightmap: np.ndarray, box: BoxSpec, plan: PackingPlan
 ) -> Path:
+    """Side by side: the simulated box from above a corner, and its top-down heightmap, titled by the plan."""
+    m = plan.metrics
+    title = f"{plan.method} on {plan.set_name} set, seed {plan.seed}: {m.packed}/{plan.items} packed" if m else ""
+    if m:
+        title += f", C={m.compactness:.3f} P={m.pyramidality:.3f} S={m.stability:.3f}, {m.latency_s:.3f} s/object"
+    return save_box_png(path, rgb_view, box_heightmap, box, title)
+
+
+def save_box_png(path: str | Path, rgb_view: np.ndarray, box_heightmap: np.ndarray, box: BoxSpec, title: str) -> Path:
     """Side by side: the simulated box from above a corner, and its top-down heightmap."""
     path = Path(path)
     path.parent.mkdir(parents=True, exist_ok=True)
@@ -37,11 +46,7 @@ def save_plan_png(
     right.set_ylabel("x (cm)")
     right.set_title("box heightmap (top-down scan)")
     fig.colorbar(image, ax=right, label="height (cm)")
-    m = plan.metrics
-    summary = f"{plan.method} on {plan.set_name} set, seed {plan.seed}: {m.packed}/{plan.items} packed" if m else ""
-    if m:
-        summary += f", C={m.compactness:.3f} P={m.pyramidality:.3f} S={m.stability:.3f}, {m.latency_s:.3f} s/object"
-    fig.suptitle(summary)
+    fig.suptitle(title)
     fig.tight_layout()
     fig.savefig(path, dpi=100)
     plt.close(fig)

@@ -33,6 +33,7 @@ canonical origin.
 from __future__ import annotations
 
 import math
+import os
 import threading
 import time
 import traceback
@@ -60,6 +61,7 @@ from packing_msgs_py import (
 )
 from packing_msgs_py.plan import PackingPlan, PlannedPlacement
 from packing_sim.case_spec import CaseSpec, CaseSpecError, case_spec_from_request, check_case_spec
+from packing_sim.sim_node import PLAN_SEPARATOR
 from packing_sim.node_runner import failed_response, run_node, service_callback, working
 from packing_sim.config import BoxSpec, ConfigError
 from packing_planner.settings import PackingConfig
@@ -93,7 +95,7 @@ BOX_FRAME = "box"
 EXECUTOR_THREADS = 6  # one plan at a time, the service responses it waits for, action bookkeeping
 # what it reads: the episode loop, its metrics and the sequence policies (sim_node owns physics and objects)
 MANAGER_SECTIONS = ("box", "orientations", "objective", "heightmaps", "heuristics", "top_k", "limits")
-RELEASE_TIMEOUT = 5.0  # s for sim_node to answer a release (a hold lapses by itself anyway)
+RELEASE_TIMEOUT = 2.0  # s for sim_node to answer a release (a hold lapses by itself anyway)
 MIN_HOLD_S = 60.0  # a plan's hold on the scene lapses after this long (or 3 call_timeouts) without a call
 LATCHED_QOS = QoSProfile(depth=1, durability=DurabilityPolicy.TRANSIENT_LOCAL, reliability=ReliabilityPolicy.RELIABLE)
 SEQUENCE_SCORES: dict[str, Callable[[ObjectInstance], float]] = {
@@ -215,6 +217,8 @@ class ManagerNode(Node):
         self.marker_publisher = self.create_publisher(MarkerArray, "packing/markers", LATCHED_QOS)
         self.planning = threading.Lock()
         self.cancellation: Cancellation | None = None  # the running plan's
+        self.shutting_down = False
+        self.owner = f"{self.get_fully_qualified_name()}[{os.getpid()}]"  # names this process's holds
         self.create_service(PlanPacking, "plan_packing", self.on_plan_packing, callback_group=group)
         self.create_service(SelectObject, "packing/select_object", self.on_select_object, callback_group=group)
         self.pack_server = ActionServer(
@@ -225,6 +229,7 @@ class ManagerNode(Node):
 
     def cancel_work(self, reason: str) -> None:
         """Stop the running plan at its next call (run_node calls this on SIGINT/SIGTERM)."""
+        self.shutting_down = True
         if self.cancellation is not None:
             self.cancellation.cancel(reason)
 
@@ -320,7 +325,7 @@ class ManagerNode(Node):
         self, method: str, spec: CaseSpec, cancellation: Cancellation, on_placement: PlacementCallback | None = None,
     ) -> PackingPlan:
         """Reset (and hold) sim_node's scene to the spec's case and run the episode over the services."""
-        plan_id = f"manager_node plan {uuid.uuid4().hex[:8]}"
+        plan_id = f"{self.owner}{PLAN_SEPARATOR}{uuid.uuid4().hex[:8]}"
         reset = ResetScene.Request(
             object_names=list(spec.object_names), object_set=spec.object_set, items=spec.items, seed=spec.seed,
             mesh_paths=list(spec.mesh_paths), mesh_scale=spec.mesh_scale, skip_views=True,  # heuristics need no views
@@ -360,7 +365,10 @@ class ManagerNode(Node):
             self._release(scene.scene_id)
 
     def _release(self, scene_id: str) -> None:
-        """End this plan's hold on the scene (best effort: a hold also lapses by itself)."""
+        """End this plan's hold on the scene (best effort: a hold also lapses, and this manager's next
+        plan takes it over). Not while shutting down: sim_node may be stopping too."""
+        if self.shutting_down:
+            return
         try:
             answer = self.release_caller.call(ReleaseScene.Request(scene_id=scene_id))
             if not answer.success:
