@@ -93,6 +93,9 @@ class ArmCell:
         self.lower = [pb.getJointInfo(self.robot, j, physicsClientId=client)[8] for j in self.joints]
         self.upper = [pb.getJointInfo(self.robot, j, physicsClientId=client)[9] for j in self.joints]
         self.held: tuple[int, int] | None = None  # (body, constraint)
+        visual = pb.createVisualShape(pb.GEOM_CYLINDER, radius=0.012, length=CUP_LENGTH,
+                                      rgbaColor=[0.2, 0.2, 0.2, 1.0], physicsClientId=client)
+        self.rod = pb.createMultiBody(baseMass=0.0, baseVisualShapeIndex=visual, physicsClientId=client)  # drawn only
         self.set_joints(HOME)
 
     # --- state --------------------------------------------------------------------------------------
@@ -105,6 +108,12 @@ class ArmCell:
         """Teleport the arm to joint positions, at rest."""
         for joint, value in zip(self.joints, positions):
             pb.resetJointState(self.robot, joint, float(value), physicsClientId=self.client)
+        self._draw_rod()
+
+    def _draw_rod(self) -> None:
+        position, orientation = self.tool_pose()
+        centre = position + _rotate(orientation, (0.0, 0.0, CUP_LENGTH / 2))
+        pb.resetBasePositionAndOrientation(self.rod, centre.tolist(), orientation, physicsClientId=self.client)
 
     def tool_pose(self) -> tuple[np.ndarray, tuple[float, ...]]:
         state = pb.getLinkState(self.robot, self.tool, computeForwardKinematics=True, physicsClientId=self.client)
@@ -195,6 +204,7 @@ class ArmCell:
             pb.stepSimulation(physicsClientId=self.client)
             report.collisions |= self._contacts(watched)
             if on_step is not None:
+                self._draw_rod()
                 on_step()
         report.steps = len(targets)
         return report

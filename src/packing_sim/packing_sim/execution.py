@@ -34,10 +34,10 @@ from packing_sim.simulator import PackingSimulator
 class CellLayout:
     """Where the robot and the pick station stand (box frame, metres)."""
 
-    base_position: tuple[float, float, float] = (0.20, -0.30, 0.30)  # on a pedestal beside the wall y = 0
-    pick_xy: tuple[float, float] = (-0.25, -0.30)  # the pick station's fixture, left of the robot
+    base_position: tuple[float, float, float] = (0.20, -0.26, 0.30)  # on a pedestal beside the wall y = 0
+    pick_xy: tuple[float, float] = (-0.22, -0.26)  # the pick station's fixture, left of the robot
     pick_height: float = 0.30  # the station's table top, at the box rim
-    clearance: float = 0.10  # m above the box rim (and the pick station) for transfers
+    clearance: float = 0.03  # m between the carried object's lowest point and the box rim
     approach: float = 0.04  # m above a grasp or release point before the vertical approach
 
 
@@ -88,6 +88,10 @@ class PlanExecutor:
         self.layout = layout
         self.on_step = on_step  # called after every physics step of an arm motion (e.g. a GIF recorder)
         self.arm = ArmCell(simulator.client, layout.base_position, sim.time_step)
+        x, y, z = layout.base_position
+        _static_block(simulator.client, (x, y, z / 2), (0.09, 0.09, z / 2), (0.35, 0.35, 0.38))  # pedestal
+        self.pick_table = _static_block(simulator.client, (*layout.pick_xy, layout.pick_height / 2),
+                                        (0.12, 0.12, layout.pick_height / 2), (0.55, 0.42, 0.30))
 
     def execute(self, step: int, instance: ObjectInstance, position: Sequence[float],
                 quaternion: Sequence[float]) -> PlacementExecution:
@@ -116,7 +120,7 @@ class PlanExecutor:
         report.reachable = True
         body = self.simulator.spawn(instance, pick_origin, planned_quaternion)
         pb.changeDynamics(body, -1, mass=0.0, physicsClientId=self.simulator.client)  # the fixture holds it
-        watched = self.simulator.scene_bodies()
+        watched = {**self.simulator.scene_bodies(), self.pick_table: "pick table"}
         collisions = set(self.arm.follow(paths[0], watched, self.on_step).collisions)
         mass = self.sim.object_density * instance.volume
         pb.changeDynamics(body, -1, mass=mass, physicsClientId=self.simulator.client)
@@ -158,6 +162,15 @@ class PlanExecutor:
             self.arm.set_joints(start)
 
 
+def _static_block(client: int, centre, half_extents, rgb) -> int:
+    """A static box (the robot's pedestal, the pick table)."""
+    collision = pb.createCollisionShape(pb.GEOM_BOX, halfExtents=half_extents, physicsClientId=client)
+    visual = pb.createVisualShape(pb.GEOM_BOX, halfExtents=half_extents, rgbaColor=[*rgb, 1.0],
+                                  physicsClientId=client)
+    return pb.createMultiBody(baseMass=0.0, baseCollisionShapeIndex=collision, baseVisualShapeIndex=visual,
+                              basePosition=list(centre), physicsClientId=client)
+
+
 def _grasp_offset(instance: ObjectInstance, quaternion: np.ndarray) -> tuple[np.ndarray, float]:
     """The grasp point (top centre of the object in this orientation) relative to its canonical origin,
     and the object's lowest point relative to the origin (z)."""
@@ -170,7 +183,7 @@ def _grasp_offset(instance: ObjectInstance, quaternion: np.ndarray) -> tuple[np.
 def cell_camera_image(client: int, box: BoxSpec, width: int = 400, height: int = 300) -> np.ndarray:
     """uint8 RGB view of the whole cell: box, arm and pick station."""
     view = pb.computeViewMatrixFromYawPitchRoll(
-        cameraTargetPosition=[0.0, 0.0, 0.25], distance=1.6, yaw=-150.0, pitch=-35.0, roll=0.0, upAxisIndex=2,
+        cameraTargetPosition=[0.0, 0.0, 0.40], distance=1.9, yaw=-150.0, pitch=-30.0, roll=0.0, upAxisIndex=2,
     )
     projection = pb.computeProjectionMatrixFOV(50.0, width / height, 0.05, 6.0)
     _, _, rgba, _, _ = pb.getCameraImage(
@@ -181,17 +194,25 @@ def cell_camera_image(client: int, box: BoxSpec, width: int = 400, height: int =
 
 
 class FrameRecorder:
-    """Keeps a camera frame of the cell every `every` physics steps (for a GIF)."""
+    """Keeps a camera frame of the cell every `every` physics steps (for a GIF).
 
-    def __init__(self, client: int, box: BoxSpec, every: int = 12, max_frames: int = 600) -> None:
+    At `max_frames` it drops every other frame and records half as often, so a
+    long plan is shown whole, at a coarser pace.
+    """
+
+    def __init__(self, client: int, box: BoxSpec, every: int = 12, max_frames: int = 400) -> None:
         self.client, self.box, self.every, self.max_frames = client, box, every, max_frames
         self.frames: list[np.ndarray] = []
         self._steps = 0
 
     def __call__(self) -> None:
         self._steps += 1
-        if self._steps % self.every == 0 and len(self.frames) < self.max_frames:
-            self.frames.append(cell_camera_image(self.client, self.box))
+        if self._steps % self.every:
+            return
+        if len(self.frames) >= self.max_frames:
+            self.frames = self.frames[::2]
+            self.every *= 2
+        self.frames.append(cell_camera_image(self.client, self.box))
 
     def write_gif(self, path, fps: float = 10.0) -> None:
         import imageio.v3 as iio

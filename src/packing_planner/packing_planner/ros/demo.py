@@ -1,4 +1,5 @@
-"""The demo over ROS: bring the nodes up, call /plan_packing, echo placements, write JSON and PNG.
+"""The demo over ROS: bring the nodes up, call /plan_packing, echo placements, write JSON and PNG,
+then carry the plan out with the simulated UR5 (exec.json, exec.gif, exec.png).
 
 The PNG shows the plan as sim_node settled it: the settled poses from the
 response are replayed in a local PackingSimulator, each object frozen where it
@@ -28,7 +29,7 @@ PLAN_TIMEOUT = 1800.0  # s: a cold preprocessing cache makes the first scene slo
 
 def run_ros_demo(out_dir: str | Path, items: int = 50, seed: int = 0, method: str = BEST_HEURISTIC,
                  config_file: str | None = None, out: TextIO = sys.stdout) -> dict[str, Path]:
-    """Plan `items` easy objects over ROS; {"json": plan.json, "png": plan.png} under out_dir."""
+    """Plan `items` easy objects over ROS and execute the plan with the arm; the files written under out_dir."""
     from packing_msgs.srv import PlanPacking
 
     out_dir = Path(out_dir)
@@ -50,10 +51,31 @@ def run_ros_demo(out_dir: str | Path, items: int = 50, seed: int = 0, method: st
         raise RosCliError(f"/plan_packing failed: {response.message}")
     print(f"{response.message} in {elapsed:.1f} s over ROS", file=out, flush=True)
     plan = plan_from_response(response, method, spec)
+    config = load_config(config_file)
     paths = {
         "json": write_plan_json(out_dir / "plan.json", plan),
-        "png": replay_png(out_dir / "plan.png", plan, spec, load_config(config_file)),
+        "png": replay_png(out_dir / "plan.png", plan, spec, config),
     }
+    for kind, path in paths.items():
+        print(f"{kind} written to {path.resolve()}", file=out, flush=True)
+    paths.update(execute_demo_plan(out_dir, plan, spec, config, out))
+    return paths
+
+
+def execute_demo_plan(out_dir: Path, plan: PackingPlan, spec: CaseSpec, config: PackingConfig,
+                      out: TextIO) -> dict[str, Path]:
+    """The plan carried out by the simulated UR5: exec.json, exec.gif and exec.png under out_dir."""
+    from packing_planner.evaluation.plan_execution import execute_plan, write_report
+
+    print(f"carrying out the {len(plan.placements)} placements with the simulated UR5 ...", file=out, flush=True)
+    instances = {instance.instance_id: instance for instance in build_case(config, spec)[0]}
+    gif, png = out_dir / "exec.gif", out_dir / "exec.png"
+    report = execute_plan(plan.to_dict(), instances, config, gif=gif, png=png)
+    summary = report.summary()
+    print(f"executed: {summary['reachable']} of {summary['placements']} reachable, {summary['within_tolerance']} "
+          f"within 2 cm and pi/6 of the plan, {summary['collisions']} with collisions, {summary['time_s']:.1f} s",
+          file=out, flush=True)
+    paths = {"exec_json": write_report(out_dir / "exec.json", report), "gif": gif, "exec_png": png}
     for kind, path in paths.items():
         print(f"{kind} written to {path.resolve()}", file=out, flush=True)
     return paths
