@@ -98,7 +98,8 @@ def test_packing_execute_writes_the_report_a_gif_and_a_png(tmp_path):
         "placements"]]
     assert set(report["placements"][0]) >= {"step", "object_id", "reachable", "collisions", "position_error_m",
                                             "angle_error_rad", "stable", "time_s"}
-    assert set(report["summary"]) == {"placements", "reachable", "within_tolerance", "collisions", "time_s"}
+    assert set(report["summary"]) == {"placements", "reachable", "packed", "stable", "within_tolerance", "collisions",
+                                      "time_s"}
     assert report["summary"]["reachable"] == 3
     import imageio.v3 as iio
 

@@ -82,12 +82,20 @@ def cmd_plan(args: argparse.Namespace) -> int:
     result = plan_case(
         config, case, args.method, args.seed, args.set,
         sequence_checkpoint=args.manager_checkpoint, placement_checkpoint=args.worker_checkpoint,
+        execute=args.execute,
     )
     try:
         json_path = write_plan_json(args.json, result.plan)
         png_path = write_plan_png(args.png, result, config) if args.png else None
     finally:
         result.simulator.close()
+    if result.execution is not None:
+        from packing_planner.evaluation.plan_execution import write_report
+
+        summary = result.execution.summary()
+        print(f"closed loop with the arm: {summary['reachable']} of {summary['placements']} reachable, "
+              f"{summary['within_tolerance']} within tolerance; report written to "
+              f"{write_report(args.exec_json, result.execution).resolve()}")
     m = result.plan.metrics
     print(
         f"{args.method}: packed {m.packed}/{args.items}, C={m.compactness:.3f} P={m.pyramidality:.3f} "
@@ -366,6 +374,9 @@ def build_parser() -> argparse.ArgumentParser:
     p.add_argument("--worker-checkpoint", help="checkpoint of a learned placement policy (heuristics take none)")
     p.add_argument("--json", default="plan.json")
     p.add_argument("--png", default="plan.png")
+    p.add_argument("--execute", action="store_true",
+                   help="closed loop: the simulated UR5 carries out each placement before the next is planned")
+    p.add_argument("--exec-json", default="exec.json", help="the arm's report with --execute")
     _add_common(p)
     p.set_defaults(func=cmd_plan)
 

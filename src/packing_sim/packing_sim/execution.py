@@ -27,7 +27,7 @@ from packing_sim.arm import HOME, ArmCell
 from packing_sim.config import BoxSpec, SimConfig
 from packing_sim.object_model import ObjectInstance
 from packing_sim.pose_math import normalized_quaternion, quaternion_to_matrix
-from packing_sim.simulator import PackingSimulator
+from packing_sim.simulator import PackingSimulator, PlacementOutcome, SimulationError
 
 
 @dataclass(frozen=True)
@@ -52,6 +52,7 @@ class PlacementExecution:
     position_error_m: float | None = None  # settled vs planned; None when not carried out
     angle_error_rad: float | None = None
     stable: bool = False
+    inside_box: bool = False  # the settled object lies inside the box (packed)
     within_tolerance: bool = False  # position and angle errors within the simulator's tolerances
     time_s: float = 0.0
     unreachable: str = ""  # the first waypoint with no IK solution, when not reachable
@@ -68,6 +69,8 @@ class ExecutionReport:
         return {
             "placements": len(done),
             "reachable": sum(p.reachable for p in done),
+            "packed": sum(p.inside_box for p in done),
+            "stable": sum(p.stable for p in done),
             "within_tolerance": sum(p.within_tolerance for p in done),
             "collisions": sum(bool(p.collisions) for p in done),
             "time_s": round(sum(p.time_s for p in done), 3),
@@ -88,6 +91,7 @@ class PlanExecutor:
         self.layout = layout
         self.on_step = on_step  # called after every physics step of an arm motion (e.g. a GIF recorder)
         self.arm = ArmCell(simulator.client, layout.base_position, sim.time_step)
+        self.last_outcome: PlacementOutcome | None = None  # of the last placement carried out
         x, y, z = layout.base_position
         _static_block(simulator.client, (x, y, z / 2), (0.09, 0.09, z / 2), (0.35, 0.35, 0.38))  # pedestal
         self.pick_table = _static_block(simulator.client, (*layout.pick_xy, layout.pick_height / 2),
@@ -133,6 +137,8 @@ class PlanExecutor:
         report.position_error_m = float(outcome.position_error)
         report.angle_error_rad = float(outcome.angle_error)
         report.stable = bool(outcome.stable)
+        report.inside_box = bool(outcome.inside_box)
+        self.last_outcome = outcome
         report.within_tolerance = bool(outcome.position_error <= self.sim.position_tolerance
                                        and outcome.angle_error <= self.sim.angle_tolerance)
         report.time_s = time.perf_counter() - start
@@ -160,6 +166,30 @@ class PlanExecutor:
             return paths
         finally:
             self.arm.set_joints(start)
+
+
+class ArmInTheLoop:
+    """An episode simulator (evaluation.episode's protocol) that carries out each placement with the arm.
+
+    Closed-loop planning: the planner sees the box as the arm left it. An
+    unreachable placement is a SimulationError, so the episode leaves that
+    object out and goes on.
+    """
+
+    def __init__(self, executor: PlanExecutor) -> None:
+        self.executor = executor
+        self.report = ExecutionReport()
+
+    def place(self, instance: ObjectInstance, position: Sequence[float], quaternion: Sequence[float]
+              ) -> PlacementOutcome:
+        done = self.executor.execute(len(self.report.placements), instance, position, quaternion)
+        self.report.placements.append(done)
+        if not done.reachable:
+            raise SimulationError(f"the arm cannot carry it out: {done.unreachable}")
+        return self.executor.last_outcome
+
+    def scan_heightmap(self) -> np.ndarray:
+        return self.executor.simulator.scan_heightmap()
 
 
 def _static_block(client: int, centre, half_extents, rgb) -> int:

@@ -9,6 +9,7 @@ from typing import Callable, Sequence
 import numpy as np
 
 from packing_sim.object_model import ObjectInstance
+from packing_sim.execution import ArmInTheLoop, ExecutionReport, PlanExecutor
 from packing_sim.simulator import PackingSimulator
 
 from packing_planner.settings import PackingConfig
@@ -26,6 +27,7 @@ class PlanResult:
     box_heightmap: np.ndarray
     simulator: PackingSimulator
     heightmap_time_s: float  # preparing every object's per-orientation heightmaps
+    execution: ExecutionReport | None = None  # closed loop: the arm's report of every placement
 
 
 def plan_case(
@@ -39,10 +41,15 @@ def plan_case(
     deadline: float | None = None,
     sequence_checkpoint: str | Path | None = None,
     placement_checkpoint: str | Path | None = None,
+    execute: bool = False,
+    on_step: Callable[[], None] | None = None,
 ) -> PlanResult:
     """Plan one case in-process; the simulator stays open for pictures (close it).
 
     The checkpoints are those of a learned sequence / placement policy (a heuristic takes none).
+    `execute`: closed loop, each placement is carried out by the simulated UR5
+    before the next is planned, from the box as the arm left it (`on_step`:
+    called after each physics step of the arm, e.g. a GIF recorder).
     """
     sequence, policy = make_method(method, config, seed, sequence_checkpoint, placement_checkpoint)
     heightmaps, heightmap_time = case_heightmaps(case, config)
@@ -50,10 +57,11 @@ def plan_case(
     simulator.reset()
     plan = PackingPlan(method=method, set_name=set_name, seed=seed, items=len(case))
     placer = PolicyPlacer(policy, heightmaps, config.box.pixel_size, trials=simulator)
+    arm = ArmInTheLoop(PlanExecutor(simulator, config.box, config.sim, on_step=on_step)) if execute else None
     plan, box_heightmap = run_episode(
-        case, sequence, placer, simulator, config, plan, on_placement=on_placement, deadline=deadline
+        case, sequence, placer, arm or simulator, config, plan, on_placement=on_placement, deadline=deadline
     )
-    return PlanResult(plan, box_heightmap, simulator, heightmap_time)
+    return PlanResult(plan, box_heightmap, simulator, heightmap_time, arm.report if arm else None)
 
 
 def write_plan_json(path: str | Path, plan: PackingPlan) -> Path:
