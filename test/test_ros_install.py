@@ -78,7 +78,7 @@ def test_colcon_builds_the_four_packages_with_symlink_install(tmp_path):
     )
     assert result.returncode == 0, result.stdout[-3000:] + result.stderr[-3000:]
     assert "4 packages finished" in result.stdout
-    for package, scripts in {"packing_sim": ["sim_node"],
+    for package, scripts in {"packing_sim": ["sim_node", "executor_node"],
                              "packing_planner": ["packing", "manager_node", "worker_node"]}.items():
         for script in scripts:
             assert (install / package / "lib" / package / script).is_file(), (package, script)

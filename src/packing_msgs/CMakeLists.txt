@@ -15,6 +15,7 @@ rosidl_generate_interfaces(${PROJECT_NAME}
   "msg/PlacementArray.msg"
   "msg/PackingMetrics.msg"
   "msg/SkippedObject.msg"
+  "msg/PlacementExecution.msg"
   "srv/SelectObject.srv"
   "srv/PlanPlacement.srv"
   "srv/PlanPacking.srv"
@@ -22,6 +23,7 @@ rosidl_generate_interfaces(${PROJECT_NAME}
   "srv/ApplyPlacement.srv"
   "srv/ReleaseScene.srv"
   "action/Pack.action"
+  "action/ExecutePlan.action"
   DEPENDENCIES std_msgs geometry_msgs sensor_msgs action_msgs
 )
 

@@ -19,6 +19,7 @@ setup(
     entry_points={
         "console_scripts": [
             'sim_node = packing_sim.sim_node:main',
+            'executor_node = packing_sim.executor_node:main',
         ],
     },
 )

@@ -1,4 +1,4 @@
-"""Launch sim_node, worker_node and manager_node, each restarted 1 s after a crash (full ROS 2
+"""Launch sim_node, worker_node, manager_node and executor_node, each restarted 1 s after a crash (full ROS 2
 installs; `ros2 launch packing_planner packing.launch.py`). On a PyPI-only install, where `launch` does not exist, use `packing bringup`.
 
 Arguments: config_file (PackingConfig YAML; default: the installed share/packing_planner/config/
@@ -47,5 +47,7 @@ def generate_launch_description() -> LaunchDescription:
                  "call_timeout": ParameterValue(LaunchConfiguration("call_timeout"), value_type=float),
                  "manager_checkpoint": ParameterValue(LaunchConfiguration("manager_checkpoint"), value_type=str),
              }]),
+        Node(package="packing_sim", executable="executor_node", name="executor_node", namespace=namespace,
+             output="screen", respawn=True, respawn_delay=1.0, parameters=[config_file]),
     ]
     return LaunchDescription(arguments + nodes)

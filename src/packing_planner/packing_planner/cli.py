@@ -276,7 +276,7 @@ def cmd_bringup(args: argparse.Namespace) -> int:
                         ("call_timeout", args.call_timeout)):
         if value is not None:
             parameters[name] = str(value)
-    return run_bringup(args.params, parameters, namespace=args.namespace)
+    return run_bringup(args.params, parameters, namespace=args.namespace, executor=args.executor)
 
 
 def cmd_call(args: argparse.Namespace) -> int:
@@ -315,6 +315,7 @@ def _add_ros_parsers(sub) -> None:
     p.add_argument("-p", "--param", action="append", default=[], metavar="NAME:=VALUE",
                    help="ROS parameter for every node, e.g. -p box.resolution:=100 (repeatable)")
     p.add_argument("--namespace", default="", help="ROS namespace of the whole suite, e.g. /robot2")
+    p.add_argument("--executor", action="store_true", help="also start executor_node (the simulated UR5)")
     p.set_defaults(func=_ros_errors(cmd_bringup))
 
     def add_case(p: argparse.ArgumentParser, items: int) -> None:

@@ -36,11 +36,12 @@ PR_SET_PDEATHSIG = 1  # prctl option: signal the child when its parent thread di
 
 @dataclass(frozen=True)
 class NodeSpec:
-    """One node of the suite: its name, module and the services that show it is up."""
+    """One node of the suite: its name, module and the services (or actions) that show it is up."""
 
     name: str
     module: str
     services: tuple[str, ...]
+    actions: tuple[str, ...] = ()
 
 
 NODES = (
@@ -49,6 +50,8 @@ NODES = (
     NodeSpec("worker_node", "packing_planner.ros.worker_node", ("packing/plan_placement",)),
     NodeSpec("manager_node", "packing_planner.ros.manager_node", ("plan_packing", "packing/select_object")),
 )
+EXECUTOR_NODE = NodeSpec("executor_node", "packing_sim.executor_node", (), ("execute_plan",))  # `--executor`
+ACTION_TYPES = {"execute_plan": "ExecutePlan"}
 SERVICE_TYPES = {  # relative names, as the nodes create them
     "packing/reset_scene": "ResetScene",
     "packing/apply_placement": "ApplyPlacement",
@@ -226,13 +229,21 @@ class Bringup:
         return []
 
     def _clients(self, node) -> dict[str, object]:
-        from packing_msgs import srv
+        """A client per service and action of the nodes (both have service_is_ready-like readiness)."""
+        from packing_msgs import action, srv
+        from rclpy.action import ActionClient
 
-        return {
+        clients = {
             qualified(self.namespace, name): node.create_client(getattr(srv, SERVICE_TYPES[name]),
                                                                  qualified(self.namespace, name))
             for spec in self.nodes for name in spec.services
         }
+        for spec in self.nodes:
+            for name in spec.actions:
+                client = ActionClient(node, getattr(action, ACTION_TYPES[name]), qualified(self.namespace, name))
+                client.service_is_ready = client.server_is_ready
+                clients[qualified(self.namespace, name)] = client
+        return clients
 
     def wait_ready(self, timeout: float = 120.0) -> dict[str, float]:
         """Seconds from now until each service was discovered; BringupError if a node dies or times out.
@@ -342,7 +353,8 @@ def _domain_id(env: dict[str, str]) -> int | None:
 
 
 def run_bringup(
-    config_file: str | None, parameters: dict[str, str], ready_timeout: float = 120.0, namespace: str = ""
+    config_file: str | None, parameters: dict[str, str], ready_timeout: float = 120.0, namespace: str = "",
+    executor: bool = False,
 ) -> int:
     """`packing bringup`: start the nodes, print a ready line, supervise (restarting crashed nodes)
     until SIGINT/SIGTERM; exit code 1 when a node failed to start or crashed meanwhile."""
@@ -352,7 +364,8 @@ def run_bringup(
         stop_requested.set()
 
     previous = {sig: signal.signal(sig, request_stop) for sig in (signal.SIGINT, signal.SIGTERM)}
-    bringup = Bringup(config_file, parameters, echo=sys.stderr, namespace=namespace)
+    nodes = NODES + ((EXECUTOR_NODE,) if executor else ())
+    bringup = Bringup(config_file, parameters, echo=sys.stderr, namespace=namespace, nodes=nodes)
     codes: dict[str, int | None] = {}
     try:
         bringup.start()
