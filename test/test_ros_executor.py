@@ -97,3 +97,24 @@ def test_a_goal_naming_another_case_fails_with_a_message(executor, tmp_path):
                             placements=[placement_to_msg(p) for p in planned.plan.placements])
     _feedback, answer = send(session, goal)
     assert answer.status == 6 and "is not in the case the goal names" in answer.result.message  # aborted
+
+
+def test_plan_packing_with_execute_plans_in_closed_loop_like_packing_plan_execute(suite):
+    from packing_msgs.srv import PlanPacking
+
+    from packing_planner.ros.client_tools import spec_request
+    from ros_suite import IN_PROCESS_CONFIG, pose_values
+
+    spec = CaseSpec(mesh_paths=tuple(suite.mesh_paths[:4]))
+    request = spec_request(PlanPacking, spec)
+    request.method, request.execute = "bbox-hm", True
+    response = suite.call(PlanPacking, "/plan_packing", request, timeout=300.0)
+    assert response.success, response.message
+    case, _ = build_case(IN_PROCESS_CONFIG, spec)
+    expected = plan_case(IN_PROCESS_CONFIG, case, "bbox-hm", 0, "meshes", execute=True)
+    expected.simulator.close()
+    assert [m.object_id for m in response.placements] == [p.object_id for p in expected.plan.placements]
+    for made, msg in zip(expected.plan.placements, response.placements):
+        assert pose_values(msg.settled_pose) == pytest.approx(
+            (*made.settled_position, *made.settled_quaternion), abs=1e-6)
+    assert expected.execution.summary()["reachable"] == len(response.placements) >= 3

@@ -283,14 +283,14 @@ def cmd_call(args: argparse.Namespace) -> int:
     from packing_planner.ros.client_tools import call_service
 
     return call_service(args.service, _case_spec(args), args.method, args.time_budget, args.timeout,
-                        namespace=args.namespace)
+                        namespace=args.namespace, execute=args.execute)
 
 
 def cmd_send_goal(args: argparse.Namespace) -> int:
     from packing_planner.ros.client_tools import send_goal
 
     return send_goal(_case_spec(args), args.method, args.time_budget, args.timeout, namespace=args.namespace,
-                     cancel_after=args.cancel_after)
+                     cancel_after=args.cancel_after, execute=args.execute)
 
 
 def cmd_echo(args: argparse.Namespace) -> int:
@@ -333,6 +333,7 @@ def _add_ros_parsers(sub) -> None:
     p.add_argument("--time-budget", type=float, default=0.0, help="s for the whole plan (0: none)")
     p.add_argument("--timeout", type=float, default=600.0, help="s to wait for the answer")
     p.add_argument("--namespace", default="", help="the suite's ROS namespace")
+    p.add_argument("--execute", action="store_true", help="plan_packing in closed loop with sim_node's UR5")
     p.set_defaults(func=_ros_errors(cmd_call))
 
     p = sub.add_parser("send-goal", help="send a pack action goal; print its feedback as it comes, then the result")
@@ -341,6 +342,7 @@ def _add_ros_parsers(sub) -> None:
     p.add_argument("--timeout", type=float, default=600.0, help="s to wait for the result")
     p.add_argument("--namespace", default="", help="the suite's ROS namespace")
     p.add_argument("--cancel-after", type=int, default=0, metavar="N", help="cancel the goal after N placements")
+    p.add_argument("--execute", action="store_true", help="closed loop with sim_node's UR5")
     p.set_defaults(func=_ros_errors(cmd_send_goal))
 
     p = sub.add_parser("echo", help="print a topic's messages as YAML, like ros2 topic echo")

@@ -9,7 +9,9 @@ Services
                             scene at a planned pose, let it settle, answer the settled
                             pose and the new box heightmap
   packing/release_scene     packing_msgs/srv/ReleaseScene: end a plan's hold on the scene
-A reset with a `holder` (manager_node's plans) holds the scene: until it is released, or
+A reset `with_arm` (plan_packing's closed loop) has every placement carried out by the
+simulated UR5 (packing_sim.execution); one out of its reach is refused. A reset with a
+`holder` (manager_node's plans) holds the scene: until it is released, or
 lapses after `hold_timeout` s without a call, other resets are refused and placements must
 name the held scene's id, so no second client can disturb a running plan.
 Topics (transient local, depth 1: a late subscriber gets the latest message)
@@ -53,6 +55,7 @@ from packing_sim.mesh_sources import ObjectSourceError
 from packing_sim.object_model import MeshError, ObjectInstance
 from packing_sim.object_views import ObjectHeightmapError, square_principal_views
 from packing_sim.ros_config import declare_config_parameters, declare_node_parameter
+from packing_sim.execution import ArmInTheLoop, PlanExecutor
 from packing_sim.simulator import PackingSimulator, PlacementOutcome, SimulationError
 
 BOX_FRAME = "box"
@@ -68,7 +71,7 @@ class SceneError(ValueError):
 
 
 RESET_ERRORS = (CaseSpecError, MeshError, ObjectSourceError, ObjectHeightmapError, SceneError)  # answered
-APPLY_ERRORS = (SceneError, MessageValidationError, MeshError)
+APPLY_ERRORS = (SceneError, MessageValidationError, MeshError, SimulationError)
 
 
 @dataclass
@@ -82,6 +85,7 @@ class Scene:
     holder: str = ""  # the plan holding the scene ("" : nobody)
     hold_timeout: float = DEFAULT_HOLD_TIMEOUT
     last_call: float = field(default_factory=time.monotonic)
+    arm: ArmInTheLoop | None = None  # placements carried out by the simulated UR5 (closed loop)
 
     def held_against(self, scene_id: str, holder: str = "") -> bool:
         """Whether a call naming `scene_id` (or a reset by `holder`) must be refused: a live hold
@@ -120,12 +124,13 @@ class PackingScene:
         self.scene: Scene | None = None
 
     def reset(
-        self, spec: CaseSpec, holder: str = "", hold_timeout: float = 0.0
+        self, spec: CaseSpec, holder: str = "", hold_timeout: float = 0.0, with_arm: bool = False
     ) -> tuple[list[ObjectInstance], list[UnusableObject], np.ndarray]:
         """Build the case in a fresh simulator; (instances, skipped meshes, box heightmap).
 
         A non-empty `holder` holds the new scene (see the module docstring);
-        SceneError while another holder's hold is live.
+        SceneError while another holder's hold is live. `with_arm`: the scene's
+        placements are carried out by the simulated UR5.
         """
         self.check_not_held("reset the scene", holder=holder)
         if not (hold_timeout >= 0 and np.isfinite(hold_timeout)):
@@ -135,8 +140,9 @@ class PackingScene:
         self.check_not_held("reset the scene", holder=holder)  # a plan may have taken it while the meshes loaded
         self.close()
         simulator = PackingSimulator(self.config.box, self.config.sim)
+        arm = ArmInTheLoop(PlanExecutor(simulator, self.config.box, self.config.sim)) if with_arm else None
         self.scene = Scene(simulator, {instance.instance_id: instance for instance in instances}, holder=holder,
-                           hold_timeout=hold_timeout or DEFAULT_HOLD_TIMEOUT)
+                           hold_timeout=hold_timeout or DEFAULT_HOLD_TIMEOUT, arm=arm)
         return instances, errors, simulator.scan_heightmap()
 
     def check_not_held(self, action: str, scene_id: str = "", holder: str = "") -> None:
@@ -180,8 +186,16 @@ class PackingScene:
         if object_id in scene.applied:
             raise SceneError(f"object {object_id} was placed already; reset the scene to place it again")
         scene.applied.add(object_id)
-        outcome = scene.simulator.place(scene.instances[object_id], position, quaternion)
+        placer = scene.arm or scene.simulator  # the arm raises SimulationError for a placement out of its reach
+        outcome = placer.place(scene.instances[object_id], position, quaternion)
         return outcome, scene.simulator.scan_heightmap()
+
+    def arm_collisions(self) -> list[str]:
+        """The collisions of the arm's last placement (closed loop), else none."""
+        scene = self.scene
+        if scene is None or scene.arm is None or not scene.arm.report.placements:
+            return []
+        return scene.arm.report.placements[-1].collisions
 
     def box_heightmap(self) -> np.ndarray:
         """The current box heightmap (an empty box before the first reset)."""
@@ -224,7 +238,8 @@ class SimNode(Node):
             with self.generation_lock:
                 self.scene_generation += 1
                 generation = self.scene_generation
-            instances, unusable, heightmap = self.scene.reset(spec, request.holder, float(request.hold_timeout))
+            instances, unusable, heightmap = self.scene.reset(spec, request.holder, float(request.hold_timeout),
+                                                              bool(request.with_arm))
             response.scene_id = self.scene.scene.scene_id
         catalog = self._catalog(instances, with_views=not request.skip_views)
         response.catalog = catalog
@@ -279,6 +294,9 @@ class SimNode(Node):
         response.settle_time = float(outcome.settle_time)
         response.success = True
         response.message = "stable" if outcome.stable else ("unstable" if outcome.inside_box else "not inside the box")
+        collisions = self.scene.arm_collisions()
+        if collisions:
+            response.message += f"; arm collisions: {'; '.join(collisions)}"
         self.heightmap_publisher.publish(response.box_heightmap)
         return response
 

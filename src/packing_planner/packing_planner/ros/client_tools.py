@@ -154,7 +154,7 @@ def spec_request(request_type: Any, spec: CaseSpec) -> Any:
 
 
 def call_service(service: str, spec: CaseSpec, method: str, time_budget: float, timeout: float,
-                 out: TextIO = sys.stdout, namespace: str = "") -> int:
+                 out: TextIO = sys.stdout, namespace: str = "", execute: bool = False) -> int:
     """`packing call SERVICE ...`: send the request, print the response as YAML; 0 if success."""
     from packing_msgs import srv
 
@@ -168,6 +168,7 @@ def call_service(service: str, spec: CaseSpec, method: str, time_budget: float, 
     if service == "plan_packing":
         request.method = method
         request.time_budget = time_budget
+        request.execute = execute
     with ClientSession() as session:
         response = session.call(service_type, qualified(namespace, name), request, timeout)
     out.write(message_yaml(response))
@@ -175,7 +176,7 @@ def call_service(service: str, spec: CaseSpec, method: str, time_budget: float, 
 
 
 def send_goal(spec: CaseSpec, method: str, time_budget: float, timeout: float, out: TextIO = sys.stdout,
-              namespace: str = "", cancel_after: int = 0) -> int:
+              namespace: str = "", cancel_after: int = 0, execute: bool = False) -> int:
     """`packing send-goal`: a `pack` goal; one line per feedback as it comes, then the result as YAML.
 
     cancel_after > 0 cancels the goal after that many placements. 0 if the result is a success.
@@ -188,6 +189,7 @@ def send_goal(spec: CaseSpec, method: str, time_budget: float, timeout: float, o
     goal = spec_request(Pack, spec)
     goal.method = method
     goal.time_budget = time_budget
+    goal.execute = execute
     name = qualified(namespace, PACK_ACTION)
     done = threading.Event()
     outcome: dict[str, Any] = {}

@@ -308,7 +308,7 @@ class ManagerNode(Node):
             if request.time_budget > 0:
                 cancellation.deadline = time.monotonic() + request.time_budget
             self.cancellation = cancellation
-            plan = self.plan(method, spec, cancellation, on_placement)
+            plan = self.plan(method, spec, cancellation, on_placement, bool(request.execute))
         finally:
             self.cancellation = None
             self.planning.release()
@@ -323,13 +323,17 @@ class ManagerNode(Node):
 
     def plan(
         self, method: str, spec: CaseSpec, cancellation: Cancellation, on_placement: PlacementCallback | None = None,
+        with_arm: bool = False,
     ) -> PackingPlan:
-        """Reset (and hold) sim_node's scene to the spec's case and run the episode over the services."""
+        """Reset (and hold) sim_node's scene to the spec's case and run the episode over the services.
+
+        `with_arm`: closed loop, sim_node's UR5 carries out each placement.
+        """
         plan_id = f"{self.owner}{PLAN_SEPARATOR}{uuid.uuid4().hex[:8]}"
         reset = ResetScene.Request(
             object_names=list(spec.object_names), object_set=spec.object_set, items=spec.items, seed=spec.seed,
             mesh_paths=list(spec.mesh_paths), mesh_scale=spec.mesh_scale, skip_views=True,  # heuristics need no views
-            holder=plan_id, hold_timeout=max(MIN_HOLD_S, 3 * self.call_timeout),
+            holder=plan_id, hold_timeout=max(MIN_HOLD_S, 3 * self.call_timeout), with_arm=with_arm,
         )
         scene = self.reset_caller.call(reset, cancellation=cancellation)
         if not scene.success:
