@@ -104,6 +104,16 @@ def random_object(rng: np.random.Generator, index: int) -> OrientedHeightmaps:
     )
 
 
+def random_blocks(rng: np.random.Generator, count: int, max_height: float) -> np.ndarray:
+    """A SMALL_BOX heightmap of `count` random rectangular blocks up to max_height."""
+    box_heightmap = np.zeros(SMALL_BOX.shape, np.float32)
+    for _ in range(count):
+        row, col = rng.integers(0, 45, size=2)
+        height, width = rng.integers(3, 20, size=2)
+        box_heightmap[row : row + height, col : col + width] = rng.uniform(0, max_height)
+    return box_heightmap
+
+
 def brute_force_hm_scores(box_heightmap, objects, box, tie_break):
     """HM's score of every legal (orientation, corner), each placement made pixel by pixel.
 
@@ -131,11 +141,7 @@ def test_hm_choice_minimises_the_brute_force_heightmap_sum(tie_break):
     rng = np.random.default_rng(42)
     policy = HeightmapMinimization(SMALL_BOX, HeuristicConfig(hm_resolution=50, hm_tie_break=tie_break))
     for _ in range(3):
-        box_heightmap = np.zeros(SMALL_BOX.shape, np.float32)
-        for _ in range(6):
-            row, col = rng.integers(0, 45, size=2)
-            height, width = rng.integers(3, 20, size=2)
-            box_heightmap[row : row + height, col : col + width] = rng.uniform(0, 0.05)
+        box_heightmap = random_blocks(rng, 6, 0.05)
         box_heightmap[rng.integers(0, 50, 20), rng.integers(0, 50, 20)] = 0.07  # pins nearly at the lid
         objects = [random_object(rng, index) for index in range(3)]
         scores, heights = brute_force_hm_scores(box_heightmap, objects, SMALL_BOX, tie_break)
@@ -157,11 +163,7 @@ def test_hm_j_maximises_the_geometric_objective_after_placement_by_brute_force()
     pixel_area = area / (SMALL_BOX.shape[0] * SMALL_BOX.shape[1])
     differs = 0
     for _ in range(4):
-        box_heightmap = np.zeros(SMALL_BOX.shape, np.float32)
-        for _ in range(5):
-            row, col = rng.integers(0, 45, size=2)
-            height, width = rng.integers(3, 20, size=2)
-            box_heightmap[row : row + height, col : col + width] = rng.uniform(0, 0.015)
+        box_heightmap = random_blocks(rng, 5, 0.015)
         objects = [random_object(rng, index) for index in range(3)]
         sums, heights = brute_force_hm_scores(box_heightmap, objects, SMALL_BOX, 0.0)
         top = float(box_heightmap.max())

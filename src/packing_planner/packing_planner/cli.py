@@ -23,7 +23,6 @@ from packing_planner.policies.methods import (
     SEQUENCES,
     UnknownMethodError,
     method_factories,
-    method_parts,
     node_placements,
 )
 

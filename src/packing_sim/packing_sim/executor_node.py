@@ -20,7 +20,6 @@ from __future__ import annotations
 
 import math
 import threading
-import traceback
 
 from packing_msgs.action import ExecutePlan
 from packing_msgs.msg import PlacementArray, PlacementExecution
@@ -36,7 +35,7 @@ from packing_sim.case_spec import CaseSpecError, build_case, case_spec_from_requ
 from packing_sim.config import ConfigError, SceneConfig
 from packing_sim.execution import PlacementExecution as Execution
 from packing_sim.execution import PlanExecutor
-from packing_sim.node_runner import run_node, working
+from packing_sim.node_runner import action_callback, run_node
 from packing_sim.object_model import MeshError
 from packing_sim.ros_config import declare_config_parameters, declare_node_parameter
 from packing_sim.simulator import PackingSimulator
@@ -87,29 +86,15 @@ class ExecutorNode(Node):
         """Stop a running goal before its next placement (run_node calls this on SIGINT/SIGTERM)."""
         self.stopping = True
 
-    def on_execute(self, goal_handle) -> ExecutePlan.Result:
-        result = ExecutePlan.Result()
-        with working(self):
-            if not self.busy.acquire(blocking=False):
-                result.message = "execute_plan: busy with another plan; send the goal again later"
-                goal_handle.abort()
-                return result
-            try:
-                self._execute(goal_handle, result)
-            except GOAL_ERRORS as err:
-                result.success, result.message = False, f"execute_plan: {err}"
-            except Exception as err:  # noqa: BLE001 - a goal must get a result, never kill the node
-                self.get_logger().error(traceback.format_exc())
-                result.success, result.message = False, f"execute_plan: internal error ({type(err).__name__}: {err})"
-            finally:
-                self.busy.release()
-            if goal_handle.is_cancel_requested:
-                goal_handle.canceled()
-            elif result.success:
-                goal_handle.succeed()
-            else:
-                goal_handle.abort()
-            return result
+    @action_callback("execute_plan", GOAL_ERRORS, ExecutePlan.Result)
+    def on_execute(self, goal_handle, result: ExecutePlan.Result) -> None:
+        if not self.busy.acquire(blocking=False):
+            result.message = "execute_plan: busy with another plan; send the goal again later"
+            return
+        try:
+            self._execute(goal_handle, result)
+        finally:
+            self.busy.release()
 
     def _execute(self, goal_handle, result: ExecutePlan.Result) -> None:
         goal = goal_handle.request

@@ -155,3 +155,39 @@ def service_callback(
         return answer
 
     return decorate
+
+
+def action_callback(
+    action: str, request_errors: tuple[type[Exception], ...], result_type: type
+) -> Callable[[Callable[[Any, Any, Any], None]], Callable[[Any, Any], Any]]:
+    """Decorate an action's execute callback `(node, goal_handle, result)`, which fills `result`.
+
+    The goal always gets a result: a request error becomes success=false with
+    "ACTION: message", any other exception a logged "internal error"; then the
+    goal is marked canceled (a cancel was requested), succeeded or aborted. The
+    callback counts as in flight while it runs (see run_node's drain).
+    """
+
+    def decorate(callback: Callable[[Any, Any, Any], None]) -> Callable[[Any, Any], Any]:
+        @functools.wraps(callback)
+        def execute(node: Node, goal_handle: Any) -> Any:
+            result = result_type()
+            with working(node):
+                try:
+                    callback(node, goal_handle, result)
+                except request_errors as err:
+                    result.success, result.message = False, f"{action}: {err}"
+                except Exception as err:  # noqa: BLE001 - a goal must get a result, never kill the node
+                    node.get_logger().error(traceback.format_exc())
+                    result.success, result.message = False, f"{action}: internal error ({type(err).__name__}: {err})"
+                if goal_handle.is_cancel_requested:
+                    goal_handle.canceled()
+                elif result.success:
+                    goal_handle.succeed()
+                else:
+                    goal_handle.abort()
+                return result
+
+        return execute
+
+    return decorate

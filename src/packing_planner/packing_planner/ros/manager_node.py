@@ -36,7 +36,6 @@ import math
 import os
 import threading
 import time
-import traceback
 import uuid
 from typing import Callable, Sequence
 
@@ -62,7 +61,7 @@ from packing_msgs_py import (
 from packing_msgs_py.plan import PackingPlan, PlannedPlacement
 from packing_sim.case_spec import CaseSpec, CaseSpecError, case_spec_from_request, check_case_spec
 from packing_sim.sim_node import PLAN_SEPARATOR
-from packing_sim.node_runner import failed_response, run_node, service_callback, working
+from packing_sim.node_runner import action_callback, failed_response, run_node, service_callback
 from packing_sim.config import BoxSpec, ConfigError
 from packing_planner.settings import PackingConfig
 from packing_sim.object_model import ObjectInstance
@@ -263,36 +262,22 @@ class ManagerNode(Node):
         plan_to_response(plan, response)
         return response
 
-    def on_pack(self, goal_handle) -> Pack.Result:
+    @action_callback("pack", PLAN_ERRORS, Pack.Result)
+    def on_pack(self, goal_handle, result: Pack.Result) -> None:
         """The pack action: plan_packing's plan with feedback per placement; a cancel ends it early."""
-        result = Pack.Result()
-        with working(self):
-            cancellation = Cancellation()
-            cancellation.watch(lambda: "cancelled by the client" if goal_handle.is_cancel_requested else "")
+        cancellation = Cancellation()
+        cancellation.watch(lambda: "cancelled by the client" if goal_handle.is_cancel_requested else "")
 
-            def feedback(placed: PlannedPlacement, plan: PackingPlan) -> None:
-                goal_handle.publish_feedback(Pack.Feedback(
-                    placement=placement_to_msg(placed), placed=len(plan.placements), total=plan.items,
-                ))
+        def feedback(placed: PlannedPlacement, plan: PackingPlan) -> None:
+            goal_handle.publish_feedback(Pack.Feedback(
+                placement=placement_to_msg(placed), placed=len(plan.placements), total=plan.items,
+            ))
 
-            try:
-                plan = self.run_plan(goal_handle.request, cancellation, feedback)
-                if plan is None:
-                    result.success, result.message = False, "pack: busy with another plan; send the goal again later"
-                else:
-                    plan_to_response(plan, result)
-            except PLAN_ERRORS as err:
-                result.success, result.message = False, f"pack: {err}"
-            except Exception as err:  # noqa: BLE001 - a goal must get a result, never kill the node
-                self.get_logger().error(traceback.format_exc())
-                result.success, result.message = False, f"pack: internal error ({type(err).__name__}: {err})"
-            if goal_handle.is_cancel_requested:
-                goal_handle.canceled()
-            elif result.success:
-                goal_handle.succeed()
-            else:
-                goal_handle.abort()
-            return result
+        plan = self.run_plan(goal_handle.request, cancellation, feedback)
+        if plan is None:
+            result.success, result.message = False, "pack: busy with another plan; send the goal again later"
+        else:
+            plan_to_response(plan, result)
 
     def run_plan(
         self, request, cancellation: Cancellation, on_placement: PlacementCallback | None = None
