@@ -65,7 +65,7 @@ def test_a_reachable_plan_is_carried_out_where_planned_and_an_unreachable_placem
     instances = {instance.instance_id: instance for instance in case}
     placements = list(plan.placements)
     assert len(placements) >= 6
-    unreachable = 2
+    unreachable, colliding = 2, 4
     report = ExecutionReport()
     with PackingSimulator(CONFIG.box, CONFIG.sim) as simulator:
         executor = PlanExecutor(simulator, CONFIG.box, CONFIG.sim)
@@ -73,17 +73,23 @@ def test_a_reachable_plan_is_carried_out_where_planned_and_an_unreachable_placem
             position = np.array(placement.position)
             if placement.step == unreachable:
                 position = position + [1.5, 0.0, 0.0]  # 1.5 m beside the box: out of reach
+            if placement.step == colliding:
+                position = np.array([-0.03, 0.2, position[2]])  # 3 cm into the wall at x = 0
             report.placements.append(
                 executor.execute(placement.step, instances[placement.object_id], position, placement.quaternion))
     by_step = {done.step: done for done in report.placements}
     skipped = by_step[unreachable]
     assert not skipped.reachable and "no IK solution" in skipped.unreachable and skipped.position_error_m is None
-    carried = [done for done in report.placements if done.step != unreachable]
+    wall = by_step[colliding]
+    assert wall.reachable and "would collide" in wall.skipped and wall.position_error_m is None
+    assert any(name.startswith("held object - box wall") for name in wall.collisions)
+    carried = [done for done in report.placements if done.step not in (unreachable, colliding)]
     assert all(done.reachable for done in carried)  # the rest goes on
     assert sum(done.within_tolerance for done in carried) >= 0.9 * len(carried)
     assert all(done.position_error_m < 0.02 for done in carried if done.stable)
     summary = report.summary()
     assert summary["placements"] == len(placements) and summary["reachable"] == len(placements) - 1
+    assert summary["skipped_for_collisions"] == 1
 
 
 def test_packing_execute_writes_the_report_a_gif_and_a_png(tmp_path):
@@ -98,8 +104,8 @@ def test_packing_execute_writes_the_report_a_gif_and_a_png(tmp_path):
         "placements"]]
     assert set(report["placements"][0]) >= {"step", "object_id", "reachable", "collisions", "position_error_m",
                                             "angle_error_rad", "stable", "time_s"}
-    assert set(report["summary"]) == {"placements", "reachable", "packed", "stable", "within_tolerance", "collisions",
-                                      "time_s"}
+    assert set(report["summary"]) == {"placements", "reachable", "packed", "stable", "within_tolerance",
+                                      "skipped_for_collisions", "collisions", "time_s"}
     assert report["summary"]["reachable"] == 3
     import imageio.v3 as iio
 

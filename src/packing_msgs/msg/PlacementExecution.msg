@@ -4,6 +4,7 @@ uint32 step                     # the placement's step in the plan
 uint32 object_id
 bool reachable                  # every waypoint had an IK solution within tolerance
 string unreachable              # when not reachable: the first waypoint without one
+string skipped                  # why a reachable placement was not carried out (its path would collide)
 string[] collisions             # e.g. "held object - object 4 (ycb/021_bleach_cleanser)", "arm - box wall 2"
 float64 position_error          # m, settled vs planned pose of the canonical origin; NaN when not carried out
 float64 angle_error             # rad, rotation between settled and planned orientation; NaN when not carried out

@@ -40,7 +40,8 @@ IK_ROUNDS = 20  # calculateInverseKinematics calls, each from the joints the las
 PATH_IK_ROUNDS = 4  # the same along a path, from the previous point's solution
 PATH_STEP = 0.02  # m between the solved points of a straight-line motion
 CUP_LENGTH = 0.30  # m from tool0 to the cup's tip: a suction rod, so the wrist stays above the rim
-COLLISION_DEPTH = 0.002  # m of penetration that counts as a collision (placements touch their neighbours)
+COLLISION_DEPTH = 0.004  # m of penetration that counts as a collision: placements touch their neighbours and
+# walls, and a plan made on 2 mm pixels may overlap them by a pixel plus the collision margins
 JOINT_SPEED = 1.2  # rad/s of the fastest joint along a motion
 MOTOR_FORCE = 500.0  # N m
 
@@ -209,20 +210,65 @@ class ArmCell:
         report.steps = len(targets)
         return report
 
+    def path_collisions(self, waypoints: Sequence[Sequence[float]], watched: dict[int, str],
+                        carried: tuple[int, tuple, tuple] | None = None) -> set[str]:
+        """What the arm, the rod and a carried body would hit at the joint waypoints, without stepping.
+
+        `carried`: (body, position, orientation) of a body in the tool frame that
+        moves with the tool. Everything is put back where it was.
+        """
+        start = self.joint_positions()
+        if carried is not None:
+            body, local_position, local_orientation = carried
+            home = pb.getBasePositionAndOrientation(body, physicsClientId=self.client)
+        found: set[str] = set()
+        try:
+            for waypoint in waypoints:
+                self.set_joints(waypoint)
+                movers = {self.robot: "arm"}
+                if carried is not None:
+                    tool_position, tool_orientation = self.tool_pose()
+                    pose = pb.multiplyTransforms(tool_position.tolist(), tool_orientation, local_position,
+                                                 local_orientation)
+                    pb.resetBasePositionAndOrientation(body, *pose, physicsClientId=self.client)
+                    movers[body] = "held object"
+                found |= self._touching(movers, watched, closest=True)
+        finally:
+            self.set_joints(start)
+            if carried is not None:
+                pb.resetBasePositionAndOrientation(body, *home, physicsClientId=self.client)
+        return found
+
+    def carried_pose(self, body: int) -> tuple[int, tuple, tuple]:
+        """(body, position, orientation) of `body` in the tool frame now (for path_collisions)."""
+        tool_position, tool_orientation = self.tool_pose()
+        body_position, body_orientation = pb.getBasePositionAndOrientation(body, physicsClientId=self.client)
+        inverse = pb.invertTransform(tool_position.tolist(), tool_orientation)
+        return (body, *pb.multiplyTransforms(*inverse, body_position, body_orientation))
+
     def _contacts(self, watched: dict[int, str]) -> set[str]:
         """'arm - NAME' / 'held object - NAME' / 'suction rod - NAME' for each watched body touched now."""
         movers = {self.robot: "arm"}
         if self.held is not None:
             movers[self.held[0]] = "held object"
+        return self._touching(movers, watched)
+
+    def _touching(self, movers: dict[int, str], watched: dict[int, str], closest: bool = False) -> set[str]:
+        """Watched bodies the movers (or the rod) penetrate deeper than COLLISION_DEPTH: from the last
+        step's contacts, or (closest) from a distance query in the current poses."""
         found = set()
         for body, name in watched.items():
             for mover, what in movers.items():
-                points = pb.getContactPoints(mover, body, physicsClientId=self.client) if body != mover else ()
+                if body == mover:
+                    continue
+                points = (pb.getClosestPoints(mover, body, 0.0, physicsClientId=self.client) if closest
+                          else pb.getContactPoints(mover, body, physicsClientId=self.client))
                 if any(point[8] < -COLLISION_DEPTH for point in points):
                     found.add(f"{what} - {name}")
+        held = next((mover for mover, what in movers.items() if what == "held object"), None)
         tool, _ = self.tool_pose()
         hit = pb.rayTest(tool.tolist(), (self.cup_tip() + [0.0, 0.0, 0.002]).tolist(), physicsClientId=self.client)[0]
-        if hit[0] in watched and (self.held is None or hit[0] != self.held[0]):
+        if hit[0] in watched and hit[0] != held:
             found.add(f"suction rod - {watched[hit[0]]}")
         return found
 

@@ -6,8 +6,11 @@ by a fixture, so the arm only translates: pre-grasp above the object's top,
 grasp (suction), lift above the box rim, move above the target, descend
 vertically to the planned pose plus the release clearance, release, let it
 settle, retreat. All waypoints are solved by inverse kinematics before the arm
-moves; a placement with a waypoint out of reach is reported unreachable and
-skipped (its object is not placed), and the rest of the plan goes on.
+moves, and the paths are checked for collisions (arm, rod and carried object
+against the box, the pick table and the packed objects) in the same way: a
+placement with a waypoint out of reach, or whose path would collide, is
+reported and skipped (its object is not placed), and the rest of the plan goes
+on. Contacts that still happen while moving (objects pushed) are reported too.
 
 Per placement the report gives reachability, the contacts of the arm or the
 held object with the box or the packed objects on the way, the settled pose's
@@ -56,6 +59,7 @@ class PlacementExecution:
     within_tolerance: bool = False  # position and angle errors within the simulator's tolerances
     time_s: float = 0.0
     unreachable: str = ""  # the first waypoint with no IK solution, when not reachable
+    skipped: str = ""  # why a reachable placement was not carried out (its path would collide)
 
 
 @dataclass
@@ -72,6 +76,7 @@ class ExecutionReport:
             "packed": sum(p.inside_box for p in done),
             "stable": sum(p.stable for p in done),
             "within_tolerance": sum(p.within_tolerance for p in done),
+            "skipped_for_collisions": sum(bool(p.skipped) for p in done),
             "collisions": sum(bool(p.collisions) for p in done),
             "time_s": round(sum(p.time_s for p in done), 3),
         }
@@ -125,6 +130,13 @@ class PlanExecutor:
         body = self.simulator.spawn(instance, pick_origin, planned_quaternion)
         pb.changeDynamics(body, -1, mass=0.0, physicsClientId=self.simulator.client)  # the fixture holds it
         watched = {**self.simulator.scene_bodies(), self.pick_table: "pick table"}
+        foreseen = self._foreseen_collisions(paths, body, watched)
+        if foreseen:
+            pb.removeBody(body, physicsClientId=self.simulator.client)
+            report.collisions = sorted(foreseen)
+            report.skipped = "its path would collide: " + "; ".join(report.collisions)
+            report.time_s = time.perf_counter() - start
+            return report
         collisions = set(self.arm.follow(paths[0], watched, self.on_step).collisions)
         mass = self.sim.object_density * instance.volume
         pb.changeDynamics(body, -1, mass=mass, physicsClientId=self.simulator.client)
@@ -143,6 +155,18 @@ class PlanExecutor:
                                        and outcome.angle_error <= self.sim.angle_tolerance)
         report.time_s = time.perf_counter() - start
         return report
+
+    def _foreseen_collisions(self, paths: list, body: int, watched: dict[int, str]) -> set[str]:
+        """Collisions along the solved paths, checked kinematically before the arm moves (the carried
+        object along the carry, in its pose relative to the tool at the grasp)."""
+        start = self.arm.joint_positions()
+        found = self.arm.path_collisions(paths[0], watched) | self.arm.path_collisions(paths[2], watched)
+        try:
+            self.arm.set_joints(paths[0][-1])
+            carried = self.arm.carried_pose(body)
+        finally:
+            self.arm.set_joints(start)
+        return found | self.arm.path_collisions(paths[1], watched, carried)
 
     def _solve_legs(self, first_tip: np.ndarray, legs: Sequence[Sequence[np.ndarray]]) -> list | str:
         """Joint paths of the legs, the first from the arm's home to the pre-grasp; else which point failed."""
@@ -172,8 +196,8 @@ class ArmInTheLoop:
     """An episode simulator (evaluation.episode's protocol) that carries out each placement with the arm.
 
     Closed-loop planning: the planner sees the box as the arm left it. An
-    unreachable placement is a SimulationError, so the episode leaves that
-    object out and goes on.
+    unreachable or colliding placement is a SimulationError, so the episode
+    leaves that object out and goes on.
     """
 
     def __init__(self, executor: PlanExecutor) -> None:
@@ -184,8 +208,8 @@ class ArmInTheLoop:
               ) -> PlacementOutcome:
         done = self.executor.execute(len(self.report.placements), instance, position, quaternion)
         self.report.placements.append(done)
-        if not done.reachable:
-            raise SimulationError(f"the arm cannot carry it out: {done.unreachable}")
+        if not done.reachable or done.skipped:
+            raise SimulationError(f"the arm cannot carry it out: {done.unreachable or done.skipped}")
         return self.executor.last_outcome
 
     def scan_heightmap(self) -> np.ndarray:

@@ -49,6 +49,7 @@ def execution_to_msg(done: Execution) -> PlacementExecution:
     """A PlacementExecution message of one carried-out placement (NaN errors when not carried out)."""
     return PlacementExecution(
         step=done.step, object_id=done.object_id, reachable=done.reachable, unreachable=done.unreachable,
+        skipped=done.skipped,
         collisions=list(done.collisions),
         position_error=math.nan if done.position_error_m is None else done.position_error_m,
         angle_error=math.nan if done.angle_error_rad is None else done.angle_error_rad,
