@@ -3,6 +3,7 @@ placement, publishes joint_states and the observed heightmap, and can be cancell
 from __future__ import annotations
 
 import threading
+import time
 
 import pytest
 
@@ -84,6 +85,26 @@ def test_execute_plan_carries_a_plan_out_with_feedback_joint_states_and_heightma
     assert answer.status == 5, answer.result.message  # canceled
     assert 1 <= len(answer.result.executions) < len(goal.placements)
     assert answer.result.message.startswith("cancelled")
+
+
+def test_a_goal_without_placements_carries_out_the_latest_plan_on_the_plan_topic(executor, tmp_path):
+    from packing_msgs.msg import PlacementArray
+    from rclpy.qos import DurabilityPolicy, QoSProfile, ReliabilityPolicy
+
+    _bringup, session = executor
+    meshes = write_meshes(tmp_path)
+    config = PackingConfig()
+    case, _ = build_case(config, CaseSpec(mesh_paths=tuple(meshes[:3])))
+    planned = plan_case(config, case, "bbox-hm", 0, "meshes")
+    planned.simulator.close()
+    latched = QoSProfile(depth=1, durability=DurabilityPolicy.TRANSIENT_LOCAL, reliability=ReliabilityPolicy.RELIABLE)
+    publisher = session.node.create_publisher(PlacementArray, "/packing/plan", latched)
+    publisher.publish(PlacementArray(placements=[placement_to_msg(p) for p in planned.plan.placements]))
+    time.sleep(1.0)  # discovery: the executor's subscription matches the new publisher
+    feedback, answer = send(session, ExecutePlan.Goal(mesh_paths=list(meshes[:3])))
+    assert answer.status == 4, answer.result.message
+    assert [e.object_id for e in answer.result.executions] == [p.object_id for p in planned.plan.placements]
+    session.node.destroy_publisher(publisher)
 
 
 def test_a_goal_naming_another_case_fails_with_a_message(executor, tmp_path):
