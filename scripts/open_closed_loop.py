@@ -25,11 +25,12 @@ from packing_planner.settings import PackingConfig  # noqa: E402
 
 
 def measures(report) -> dict[str, float]:
-    done = [p for p in report.placements if p.reachable]
+    done = [p for p in report.placements if p.position_error_m is not None]  # carried out
     return {
         "packed": sum(p.inside_box for p in done),
         "stability": float(np.mean([p.stable for p in done])) if done else 0.0,
         "unreachable": sum(not p.reachable for p in report.placements),
+        "skipped_for_collisions": sum(bool(p.skipped) for p in report.placements),
         "position_error_m": float(np.mean([p.position_error_m for p in done])) if done else 0.0,
         "angle_error_rad": float(np.mean([p.angle_error_rad for p in done])) if done else 0.0,
         "time_per_placement_s": float(np.mean([p.time_s for p in done])) if done else 0.0,
