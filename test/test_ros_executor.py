@@ -37,6 +37,15 @@ def executor(tmp_path_factory):
     assert codes == {"executor_node": 0}
 
 
+def planned_placements(meshes, count: int):
+    """A bbox-hm plan of the first `count` meshes, made in-process."""
+    config = PackingConfig()
+    case, _ = build_case(config, CaseSpec(mesh_paths=tuple(meshes[:count])))
+    planned = plan_case(config, case, "bbox-hm", 0, "meshes")
+    planned.simulator.close()
+    return planned.plan.placements
+
+
 def send(session, goal, cancel_after: int = 0, timeout: float = 300.0):
     client = ActionClient(session.node, ExecutePlan, "/execute_plan")
     assert client.wait_for_server(timeout_sec=30.0)
@@ -93,29 +102,22 @@ def test_a_goal_without_placements_carries_out_the_latest_plan_on_the_plan_topic
 
     _bringup, session = executor
     meshes = write_meshes(tmp_path)
-    config = PackingConfig()
-    case, _ = build_case(config, CaseSpec(mesh_paths=tuple(meshes[:3])))
-    planned = plan_case(config, case, "bbox-hm", 0, "meshes")
-    planned.simulator.close()
+    placements = planned_placements(meshes, 3)
     latched = QoSProfile(depth=1, durability=DurabilityPolicy.TRANSIENT_LOCAL, reliability=ReliabilityPolicy.RELIABLE)
     publisher = session.node.create_publisher(PlacementArray, "/packing/plan", latched)
-    publisher.publish(PlacementArray(placements=[placement_to_msg(p) for p in planned.plan.placements]))
+    publisher.publish(PlacementArray(placements=[placement_to_msg(p) for p in placements]))
     time.sleep(1.0)  # discovery: the executor's subscription matches the new publisher
     feedback, answer = send(session, ExecutePlan.Goal(mesh_paths=list(meshes[:3])))
     assert answer.status == 4, answer.result.message
-    assert [e.object_id for e in answer.result.executions] == [p.object_id for p in planned.plan.placements]
+    assert [e.object_id for e in answer.result.executions] == [p.object_id for p in placements]
     session.node.destroy_publisher(publisher)
 
 
 def test_a_goal_naming_another_case_fails_with_a_message(executor, tmp_path):
     _bringup, session = executor
     meshes = write_meshes(tmp_path)
-    config = PackingConfig()
-    case, _ = build_case(config, CaseSpec(mesh_paths=tuple(meshes[:2])))
-    planned = plan_case(config, case, "bbox-hm", 0, "meshes")
-    planned.simulator.close()
     goal = ExecutePlan.Goal(mesh_paths=list(meshes[3:4]),
-                            placements=[placement_to_msg(p) for p in planned.plan.placements])
+                            placements=[placement_to_msg(p) for p in planned_placements(meshes, 2)])
     _feedback, answer = send(session, goal)
     assert answer.status == 6 and "is not in the case the goal names" in answer.result.message  # aborted
 
