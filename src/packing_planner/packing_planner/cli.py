@@ -173,7 +173,7 @@ def cmd_benchmark(args: argparse.Namespace) -> int:
     result = run_benchmark(
         config, models, args.set, args.cases, args.items, methods, args.seed, workers=args.workers,
         baseline=args.baseline, out=args.out, worker_checkpoint=args.worker_checkpoint,
-        manager_checkpoint=args.manager_checkpoint,
+        manager_checkpoint=args.manager_checkpoint, backend=args.backend, ray_address=args.ray_address,
     )
     print(format_table(result["methods"]))
     if args.baseline:
@@ -404,6 +404,9 @@ def build_parser() -> argparse.ArgumentParser:
     p.add_argument("--png", help="plot path (default: next to the JSON)")
     p.add_argument("--worker-checkpoint", help="checkpoint of the learned placement policy (methods ending in pp)")
     p.add_argument("--manager-checkpoint", help="checkpoint of the learned sequence policy (methods starting sp)")
+    p.add_argument("--backend", default="local", choices=("local", "ray"),
+                   help="where the units run: local worker processes (--workers) or a Ray cluster")
+    p.add_argument("--ray-address", help="the Ray cluster to join (default: $RAY_ADDRESS, else a local instance)")
     p.add_argument("--ablation", choices=("k", "intervals", "resolution"),
                    help="the paper's ablations for the one method in --methods: top-K (0, 10, 20, 30), orientation "
                         "intervals (pi/2, pi/4), box resolution (100, 200, 400)")

@@ -38,6 +38,7 @@ from packing_planner.policies.methods import PLACEMENTS, SEQUENCES, make_method,
 from packing_sim.mesh_cache import file_digest
 
 WORKER_START_METHOD = "spawn"  # see the module docstring
+BACKENDS = ("local", "ray")  # where units run: local worker processes, or a Ray cluster (ray_backend.py)
 
 
 @dataclass(frozen=True)
@@ -136,15 +137,21 @@ def run_benchmark(
     out: str | Path | None = None,
     worker_checkpoint: str | Path | None = None,
     manager_checkpoint: str | Path | None = None,
+    backend: str = "local",
+    ray_address: str | None = None,
 ) -> dict[str, Any]:
     """Run every method on `cases` test cases drawn from `models`; returns the JSON-ready result.
 
+    `backend`: "local" (`workers` processes) or "ray" (a Ray cluster at `ray_address`,
+    $RAY_ADDRESS or a local instance; see ray_backend.py).
     With `out`, finished units are read from and written to shards under it
     (see shards.py), so the same call again runs nothing and returns the same result.
     `worker_checkpoint` is the learned placement policy's (methods ending in `pp`),
     `manager_checkpoint` the learned sequence policy's (methods starting with `sp`).
     """
     check_methods(methods, baseline)
+    if backend not in BACKENDS:
+        raise ValueError(f"unknown backend {backend!r}; use one of {', '.join(BACKENDS)}")
     learned = {method: method_checkpoints(method, manager_checkpoint, worker_checkpoint) for method in methods}
     for method, checkpoints in learned.items():  # a learned method without its checkpoint fails here, before any work
         method_factories(method, *checkpoints)
@@ -164,10 +171,14 @@ def run_benchmark(
     }
     with tqdm(total=len(units), initial=len(rows), desc="benchmark units (case x method)", unit="unit",
               disable=not progress) as bar:
-        if pending:
-            rows.update(_run_units(pending, prepared, config, set_name, store, workers, bar,
-                                   None if worker_checkpoint is None else str(worker_checkpoint),
-                                   None if manager_checkpoint is None else str(manager_checkpoint)))
+        checkpoints = tuple(None if c is None else str(c) for c in (worker_checkpoint, manager_checkpoint))
+        if pending and backend == "ray":
+            from packing_planner.evaluation.ray_backend import run_units_on_ray
+
+            rows.update(run_units_on_ray(pending, prepared, config, set_name, store, bar, *checkpoints,
+                                         address=ray_address))
+        elif pending:
+            rows.update(_run_units(pending, prepared, config, set_name, store, workers, bar, *checkpoints))
     ordered = [rows[unit] for unit in units]
     return {
         "methods": summarize(ordered, methods),
