@@ -77,3 +77,23 @@ def test_a_sweep_completes_when_a_ray_worker_is_killed(ray_instance, models, tmp
     killer.join()
     assert killed, "no Ray worker was seen running a unit"
     assert without_timings(result) == expected
+
+
+def test_ray_labelling_writes_the_shards_of_local_processes(ray_instance, models, tmp_path):
+    import numpy as np
+
+    from packing_planner.learning.labelling import run_labelling
+
+    config = PackingConfig()
+    local = run_labelling(config, models, "all", cases=2, items=5, seed=1, teacher="bbox+hm-check",
+                          out=tmp_path / "local", workers=1, progress=False)
+    on_ray = run_labelling(config, models, "all", cases=2, items=5, seed=1, teacher="bbox+hm-check",
+                           out=tmp_path / "ray", progress=False, backend="ray")
+    assert on_ray["states"] == local["states"] > 0
+    for case in range(2):
+        name = f"case{case:04d}.npz"
+        first = np.load(next((tmp_path / "local").rglob(name)))
+        second = np.load(next((tmp_path / "ray").rglob(name)))
+        assert sorted(first.files) == sorted(second.files)
+        for key in first.files:
+            assert np.array_equal(first[key], second[key]), key

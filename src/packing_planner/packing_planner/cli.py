@@ -46,6 +46,12 @@ def _add_common(parser: argparse.ArgumentParser) -> None:
     parser.add_argument("--resolution", type=int, choices=(100, 200, 400), help="box heightmap resolution")
 
 
+def _add_backend(parser: argparse.ArgumentParser) -> None:
+    parser.add_argument("--backend", default="local", choices=("local", "ray"),
+                        help="where the work runs: local worker processes (--workers) or a Ray cluster")
+    parser.add_argument("--ray-address", help="the Ray cluster to join (default: $RAY_ADDRESS, else a local instance)")
+
+
 def _load(config: PackingConfig, args: argparse.Namespace):
     """The set's models; every mesh left out is reported on stderr with its reason."""
     from packing_planner.evaluation.cases import load_set
@@ -197,7 +203,7 @@ def cmd_label(args: argparse.Namespace) -> int:
     check_teacher(args.teacher)
     _pool, models = _load(config, args)
     summary = run_labelling(config, models, args.set, args.cases, args.items, args.seed, args.teacher, args.out,
-                            workers=args.workers)
+                            workers=args.workers, backend=args.backend, ray_address=args.ray_address)
     print(f"{summary['states']} labelled states from {summary['cases']} training cases in {summary['folder']}")
     return 0
 
@@ -404,9 +410,7 @@ def build_parser() -> argparse.ArgumentParser:
     p.add_argument("--png", help="plot path (default: next to the JSON)")
     p.add_argument("--worker-checkpoint", help="checkpoint of the learned placement policy (methods ending in pp)")
     p.add_argument("--manager-checkpoint", help="checkpoint of the learned sequence policy (methods starting sp)")
-    p.add_argument("--backend", default="local", choices=("local", "ray"),
-                   help="where the units run: local worker processes (--workers) or a Ray cluster")
-    p.add_argument("--ray-address", help="the Ray cluster to join (default: $RAY_ADDRESS, else a local instance)")
+    _add_backend(p)
     p.add_argument("--ablation", choices=("k", "intervals", "resolution"),
                    help="the paper's ablations for the one method in --methods: top-K (0, 10, 20, 30), orientation "
                         "intervals (pi/2, pi/4), box resolution (100, 200, 400)")
@@ -422,6 +426,7 @@ def build_parser() -> argparse.ArgumentParser:
     p.add_argument("--teacher", default="bbox+hm-settled",
                    help="SEQUENCE+PLACEMENT: PLACEMENT hm-check/hm-settled (worker) or SEQUENCE bestfit (manager)")
     p.add_argument("--out", default="out/labels", metavar="DIR", help="shard folder; a rerun skips finished cases")
+    _add_backend(p)
     _add_common(p)
     p.set_defaults(func=cmd_label)
 

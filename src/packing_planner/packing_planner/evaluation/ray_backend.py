@@ -1,4 +1,4 @@
-"""Benchmark units on a Ray cluster (`packing benchmark --backend ray`); ray is imported only here.
+"""Benchmark units and labelling cases on a Ray cluster (`--backend ray`); ray is imported only here.
 
 `ray.init(address)` joins the cluster at `address` (else $RAY_ADDRESS, else it
 starts a local instance), unless this process initialised Ray already (then its
@@ -8,8 +8,9 @@ third-party packages. The objects are the case instances, sent through Ray's
 object store; their mesh and collision files are paths into the preprocessing
 cache, so every node must see the same cache: set PACKING_CACHE_DIR to a shared
 path (for example an NFS mount) on all of them. Each unit is a task that returns
-its row; the driver writes the shards, so they are the same files as with local
-processes and a sweep can start on one machine and finish on a cluster. A task
+its row (a labelling task its case's rows); the driver writes the shards, so they
+are the same files as with local processes and a sweep can start on one machine
+and finish on a cluster. A task
 whose worker dies is run again (max_retries); progress counts the units done
 across the cluster.
 """
@@ -17,7 +18,7 @@ from __future__ import annotations
 
 import os
 from pathlib import Path
-from typing import Any, Sequence
+from typing import Any, Callable, Sequence
 
 from tqdm import tqdm
 
@@ -48,6 +49,24 @@ def _unit_task(unit: benchmark.Unit, case: list[ObjectInstance], set_name: str, 
     return benchmark._run_unit(unit, case, set_name, None)
 
 
+def map_on_ray(function: Callable[..., Any], jobs: dict[Any, tuple], on_done: Callable[[Any, Any], None],
+               address: str | None = None) -> None:
+    """Run `function(*args)` as a Ray task for every job (key -> args), calling `on_done(key, result)` here
+    as each finishes. Joins or starts the cluster first (see the module docstring)."""
+    import ray
+
+    if not ray.is_initialized():
+        cache = {"PACKING_CACHE_DIR": os.environ["PACKING_CACHE_DIR"]} if os.environ.get("PACKING_CACHE_DIR") else {}
+        ray.init(address=address or os.environ.get("RAY_ADDRESS") or None, log_to_driver=False,
+                 include_dashboard=False, runtime_env={"py_modules": _package_dirs(), "env_vars": cache})
+    task = ray.remote(max_retries=UNIT_RETRIES, retry_exceptions=False)(function)
+    running = {task.remote(*args): key for key, args in jobs.items()}
+    while running:
+        done, _ = ray.wait(list(running), num_returns=1)
+        for reference in done:
+            on_done(running.pop(reference), ray.get(reference))
+
+
 def run_units_on_ray(
     units: Sequence[benchmark.Unit],
     prepared: dict[int, list[ObjectInstance]],
@@ -60,28 +79,16 @@ def run_units_on_ray(
     address: str | None = None,
 ) -> dict[benchmark.Unit, dict[str, Any]]:
     """Rows of `units`, each a Ray task; with a store, saved by this process and read back from their shards."""
-    import ray
-
-    if not ray.is_initialized():
-        cache = {"PACKING_CACHE_DIR": os.environ["PACKING_CACHE_DIR"]} if os.environ.get("PACKING_CACHE_DIR") else {}
-        ray.init(address=address or os.environ.get("RAY_ADDRESS") or None, log_to_driver=False,
-                 include_dashboard=False, runtime_env={"py_modules": _package_dirs(), "env_vars": cache})
-    task = ray.remote(max_retries=UNIT_RETRIES, retry_exceptions=False)(_unit_task)
-    shared = {"config": ray.put(config)}
-    cases = {case: ray.put(instances) for case, instances in prepared.items()}
-    running = {
-        task.remote(unit, cases[unit.case], set_name, shared["config"], worker_checkpoint, manager_checkpoint): unit
-        for unit in units
-    }
     rows = {}
-    while running:
-        done, _ = ray.wait(list(running), num_returns=1)
-        for reference in done:
-            unit = running.pop(reference)
-            row = ray.get(reference)
-            if store is not None:
-                store.save(unit.case, unit.method, row)
-                row = store.load(unit.case, unit.method)
-            rows[unit] = row
-            bar.update()
+
+    def finished(unit: benchmark.Unit, row: dict[str, Any]) -> None:
+        if store is not None:
+            store.save(unit.case, unit.method, row)
+            row = store.load(unit.case, unit.method)
+        rows[unit] = row
+        bar.update()
+
+    jobs = {unit: (unit, prepared[unit.case], set_name, config, worker_checkpoint, manager_checkpoint)
+            for unit in units}
+    map_on_ray(_unit_task, jobs, finished, address)
     return rows

@@ -182,6 +182,21 @@ def _init_worker(config: PackingConfig) -> None:
 
 def _label_case(case: list[ObjectInstance], case_seed: int, teacher: str, set_name: str, path: Path) -> int:
     """Pack one case with the teacher, recording its decisions into the shard at `path`; the state count."""
+    rows = _label_rows(case, case_seed, teacher, set_name)
+    write_shard(path, rows, case_seed)
+    return len(rows)
+
+
+def _label_task(case: list[ObjectInstance], case_seed: int, teacher: str, set_name: str,
+                config: PackingConfig) -> list[dict[str, Any]]:
+    """A Ray task: one case's labelled rows (the driver writes the shard)."""
+    if _worker.get("config") != config:
+        _init_worker(config)
+    return _label_rows(case, case_seed, teacher, set_name)
+
+
+def _label_rows(case: list[ObjectInstance], case_seed: int, teacher: str, set_name: str) -> list[dict[str, Any]]:
+    """Pack one case with the teacher in this worker's simulator; the recorded decisions."""
     config: PackingConfig = _worker["config"]
     simulator: PackingSimulator = _worker["simulator"]
     heightmaps, _ = case_heightmaps(case, config)
@@ -191,8 +206,7 @@ def _label_case(case: list[ObjectInstance], case_seed: int, teacher: str, set_na
     placer = PolicyPlacer(policy, heightmaps, config.box.pixel_size, trials=simulator)
     plan = PackingPlan(method=teacher, set_name=set_name, seed=case_seed, items=len(case))
     run_episode(case, sequence, placer, simulator, config, plan, observer=recorder)
-    write_shard(path, recorder.rows, case_seed)
-    return len(recorder.rows)
+    return recorder.rows
 
 
 def run_labelling(
@@ -206,8 +220,12 @@ def run_labelling(
     out: str | Path,
     workers: int = 1,
     progress: bool = True,
+    backend: str = "local",
+    ray_address: str | None = None,
 ) -> dict[str, Any]:
-    """Label `cases` training cases (seeds seed..seed+cases-1 of the training stream); skips finished shards."""
+    """Label `cases` training cases (seeds seed..seed+cases-1 of the training stream); skips finished shards.
+
+    `backend` "ray": the cases are Ray tasks (see evaluation.ray_backend), their shards written here."""
     check_teacher(teacher)
     folder = shard_folder(out, label_inputs(config, models, set_name, items, seed, teacher))
     paths = {case: folder / f"case{case:04d}.npz" for case in range(cases)}
@@ -215,7 +233,17 @@ def run_labelling(
     context = multiprocessing.get_context("spawn")  # never fork this process's threads (see evaluation.benchmark)
     with tqdm(total=cases, initial=cases - len(pending), desc="labelled cases", unit="case",
               disable=not progress) as bar:
-        if pending:
+        if pending and backend == "ray":
+            from packing_planner.evaluation.ray_backend import map_on_ray
+
+            def finished(case: int, rows: list[dict[str, Any]]) -> None:
+                write_shard(paths[case], rows, seed + case)
+                bar.update()
+
+            jobs = {case: (prepare_case(config, models, items, seed + case, split="train", progress=False),
+                           seed + case, teacher, set_name, config) for case in pending}
+            map_on_ray(_label_task, jobs, finished, ray_address)
+        elif pending:
             with ProcessPoolExecutor(max(1, min(workers, len(pending))), mp_context=context,
                                      initializer=_init_worker, initargs=(config,)) as pool:
                 futures = []
