@@ -209,7 +209,7 @@ class ManagerNode(Node):
             self, ReleaseScene, "packing/release_scene", "sim_node", RELEASE_TIMEOUT, group
         )
         self.worker_caller = ServiceCaller(
-            self, PlanPlacement, "packing/plan_placement", "worker_node", self.call_timeout, group
+            self, PlanPlacement, "packing/plan_placement", "worker_node", self.call_timeout, group, idempotent=True
         )
         self.placement_publisher = self.create_publisher(Placement, "packing/planned_placements", 100)
         self.plan_publisher = self.create_publisher(PlacementArray, "packing/plan", LATCHED_QOS)

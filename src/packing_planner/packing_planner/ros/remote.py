@@ -31,6 +31,7 @@ from packing_sim.simulator import PlacementOutcome, SimulationError
 from packing_planner.evaluation.episode import EpisodeInterrupted, PlacementDecision
 
 POLL_S = 0.05  # how often a waiting call looks at its cancellation and deadline
+RESEND_S = 1.0  # after a failed call, an idempotent request without an answer by then is sent again
 
 
 class RemoteCallError(EpisodeInterrupted):
@@ -79,11 +80,20 @@ class RemoteSimulationError(SimulationError):
 
 
 class ServiceCaller:
-    """One service client with a timeout; call() from an executor thread while the node spins."""
+    """One service client with a timeout; call() from an executor thread while the node spins.
+
+    After a call that got no answer (the node died or hung), the next call
+    starts from a new client, and an `idempotent` service's request is sent
+    once more when the first copy gets no answer within RESEND_S: DDS may still
+    match the dead server and lose a request to a restarted node.
+    """
 
     def __init__(self, node: Any, service_type: Any, service_name: str, node_name: str, timeout: float,
-                 callback_group: Any = None) -> None:
+                 callback_group: Any = None, idempotent: bool = False) -> None:
+        self._node, self._type, self._group = node, service_type, callback_group
         self.client = node.create_client(service_type, service_name, callback_group=callback_group)
+        self.idempotent = idempotent
+        self.suspect = False  # the last call got no answer
         self.service_name = service_name
         self.node_name = node_name
         self.timeout = timeout
@@ -98,6 +108,10 @@ class ServiceCaller:
         timeout = self.timeout if timeout is None else timeout
         cancellation = cancellation or Cancellation()
         cancellation.check()
+        resend = self.suspect and self.idempotent
+        if self.suspect:
+            self._node.destroy_client(self.client)
+            self.client = self._node.create_client(self._type, self.service_name, callback_group=self._group)
         start = time.monotonic()
         while not self.client.service_is_ready():
             if time.monotonic() - start > timeout:
@@ -113,7 +127,13 @@ class ServiceCaller:
         while not answered.wait(POLL_S):
             try:
                 cancellation.check()
+                if resend and time.perf_counter() - start > RESEND_S:
+                    resend = False
+                    self.client.remove_pending_request(future)
+                    future = self.client.call_async(request)
+                    future.add_done_callback(lambda _: answered.set())
                 if time.perf_counter() - start > timeout:
+                    self.suspect = True
                     raise RemoteCallError(
                         f"{self.node_name} did not answer {self.service_name} within {timeout:g} s "
                         "(call_timeout); it may have crashed or be stuck"
@@ -121,6 +141,7 @@ class ServiceCaller:
             except EpisodeInterrupted:
                 self.client.remove_pending_request(future)
                 raise
+        self.suspect = False
         if future.exception() is not None:
             raise RemoteCallError(f"{self.service_name} call to {self.node_name} failed: {future.exception()}")
         self.calls += 1
