@@ -58,15 +58,19 @@ def _init_worker(config: PackingConfig, worker_checkpoint: str | None = None,
     _worker["config"] = config
     _worker["checkpoints"] = (manager_checkpoint, worker_checkpoint)
     _worker["simulator"] = PackingSimulator(config.box, config.sim)
-    _worker["heightmaps"] = (None, {}, 0.0)  # (case index, maps, seconds) of the last case seen
+    _worker["heightmaps"] = (None, {}, 0.0)  # (case key, maps, seconds) of the last case seen
 
 
 def _heightmaps_of(unit: Unit, case: list[ObjectInstance]) -> tuple[dict, float]:
-    """The case's per-orientation heightmaps, computed once per case in this worker."""
-    cached_case, maps, seconds = _worker["heightmaps"]
-    if cached_case != unit.case:
+    """The case's per-orientation heightmaps, computed once per case in this worker.
+
+    Keyed by the case's content, not its index: a Ray worker outlives one benchmark run.
+    """
+    key = (unit.seed, tuple((i.instance_id, i.model.name, i.scale) for i in case))
+    cached_key, maps, seconds = _worker["heightmaps"]
+    if cached_key != key:
         maps, seconds = case_heightmaps(case, _worker["config"])
-        _worker["heightmaps"] = (unit.case, maps, seconds)
+        _worker["heightmaps"] = (key, maps, seconds)
     return maps, seconds
 
 
