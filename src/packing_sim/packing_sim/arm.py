@@ -30,6 +30,8 @@ from typing import Callable, Sequence
 import numpy as np
 import pybullet as pb
 
+from packing_sim.pose_math import quaternion_to_matrix, rotation_angle_between
+
 URDF_IN_PACKAGE = "cmeel.prefix/share/example-robot-data/robots/ur_description/urdf/ur5_robot.urdf"
 TOOL_LINK = "tool0"
 HOME = (math.pi / 2, -math.pi / 2, math.pi / 2, -math.pi / 2, -math.pi / 2, 0.0)  # elbow up, tool down, over the box
@@ -113,7 +115,7 @@ class ArmCell:
 
     def _draw_rod(self) -> None:
         position, orientation = self.tool_pose()
-        centre = position + _rotate(orientation, (0.0, 0.0, CUP_LENGTH / 2))
+        centre = position + quaternion_to_matrix(orientation) @ [0.0, 0.0, CUP_LENGTH / 2]
         pb.resetBasePositionAndOrientation(self.rod, centre.tolist(), orientation, physicsClientId=self.client)
 
     def tool_pose(self) -> tuple[np.ndarray, tuple[float, ...]]:
@@ -122,7 +124,7 @@ class ArmCell:
 
     def cup_tip(self) -> np.ndarray:
         position, orientation = self.tool_pose()
-        return position + _rotate(orientation, (0.0, 0.0, CUP_LENGTH))
+        return position + quaternion_to_matrix(orientation) @ [0.0, 0.0, CUP_LENGTH]
 
     # --- kinematics ---------------------------------------------------------------------------------
 
@@ -146,7 +148,7 @@ class ArmCell:
                     pb.resetJointState(self.robot, joint, value, physicsClientId=self.client)
             position, orientation = self.tool_pose()
             reached = (np.linalg.norm(position - target) <= IK_POSITION_TOLERANCE
-                       and _angle_between(orientation, TOOL_DOWN) <= IK_ANGLE_TOLERANCE)
+                       and rotation_angle_between(orientation, TOOL_DOWN) <= IK_ANGLE_TOLERANCE)
             return np.array(solution[:6]) if reached else None
         finally:
             self.set_joints(start)
@@ -297,13 +299,3 @@ class ArmCell:
         pb.removeConstraint(constraint, physicsClientId=self.client)
         self.held = None
         return body
-
-
-def _rotate(quaternion: Sequence[float], vector: Sequence[float]) -> np.ndarray:
-    matrix = np.array(pb.getMatrixFromQuaternion(quaternion)).reshape(3, 3)
-    return matrix @ np.asarray(vector, dtype=float)
-
-
-def _angle_between(first: Sequence[float], second: Sequence[float]) -> float:
-    dot = abs(float(np.dot(np.asarray(first) / np.linalg.norm(first), np.asarray(second) / np.linalg.norm(second))))
-    return 2.0 * math.acos(min(1.0, dot))

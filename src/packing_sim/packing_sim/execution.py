@@ -128,6 +128,7 @@ class PlanExecutor:
             return report
         report.reachable = True
         body = self.simulator.spawn(instance, pick_origin, planned_quaternion)
+        mass = pb.getDynamicsInfo(body, -1, physicsClientId=self.simulator.client)[0]
         pb.changeDynamics(body, -1, mass=0.0, physicsClientId=self.simulator.client)  # the fixture holds it
         watched = {**self.simulator.scene_bodies(), self.pick_table: "pick table"}
         foreseen = self._foreseen_collisions(paths, body, watched)
@@ -138,7 +139,6 @@ class PlanExecutor:
             report.time_s = time.perf_counter() - start
             return report
         collisions = set(self.arm.follow(paths[0], watched, self.on_step).collisions)
-        mass = self.sim.object_density * instance.volume
         pb.changeDynamics(body, -1, mass=mass, physicsClientId=self.simulator.client)
         self.arm.grasp(body)
         collisions |= self.arm.follow(paths[1], watched, self.on_step).collisions
@@ -234,7 +234,7 @@ def _grasp_offset(instance: ObjectInstance, quaternion: np.ndarray) -> tuple[np.
     return np.array([centre[0], centre[1], high[2]]), float(low[2])
 
 
-def cell_camera_image(client: int, box: BoxSpec, width: int = 400, height: int = 300) -> np.ndarray:
+def cell_camera_image(client: int, width: int = 400, height: int = 300) -> np.ndarray:
     """uint8 RGB view of the whole cell: box, arm and pick station."""
     view = pb.computeViewMatrixFromYawPitchRoll(
         cameraTargetPosition=[0.0, 0.0, 0.40], distance=1.9, yaw=-150.0, pitch=-30.0, roll=0.0, upAxisIndex=2,
@@ -254,8 +254,8 @@ class FrameRecorder:
     long plan is shown whole, at a coarser pace.
     """
 
-    def __init__(self, client: int, box: BoxSpec, every: int = 12, max_frames: int = 400) -> None:
-        self.client, self.box, self.every, self.max_frames = client, box, every, max_frames
+    def __init__(self, client: int, every: int = 12, max_frames: int = 400) -> None:
+        self.client, self.every, self.max_frames = client, every, max_frames
         self.frames: list[np.ndarray] = []
         self._steps = 0
 
@@ -266,7 +266,7 @@ class FrameRecorder:
         if len(self.frames) >= self.max_frames:
             self.frames = self.frames[::2]
             self.every *= 2
-        self.frames.append(cell_camera_image(self.client, self.box))
+        self.frames.append(cell_camera_image(self.client))
 
     def write_gif(self, path, fps: float = 10.0) -> None:
         import imageio.v3 as iio

@@ -57,7 +57,7 @@ def execute_plan(
     """Carry out the plan's placements in order; the report (and the GIF / PNG when asked for)."""
     report = ExecutionReport()
     with PackingSimulator(config.box, config.sim) as simulator:
-        recorder = FrameRecorder(simulator.client, config.box) if gif else None
+        recorder = FrameRecorder(simulator.client) if gif else None
         executor = PlanExecutor(simulator, config.box, config.sim, on_step=recorder)
         for placement in plan["placements"]:
             done = executor.execute(placement["step"], instances[placement["object_id"]], placement["position"],
