@@ -22,6 +22,7 @@ from rclpy.signals import SignalHandlerOptions
 SPIN_POLL_S = 0.1  # the main loop's wait: how soon a signal is seen
 DRAIN_S = 2.0  # after SIGINT/SIGTERM, how long running work gets to answer (cancelled) before shutdown
 SHUTDOWN_S = 0.5  # then how long the executor waits for its callbacks
+STOP_LIMIT_S = 2.8  # after a signal the process is gone within this, whatever hangs (a stop takes < 3 s)
 
 
 class StopRequest:
@@ -61,6 +62,8 @@ def run_node(
         executor.add_node(node)
         while stop.signal is None and rclpy.ok():
             executor.spin_once(timeout_sec=SPIN_POLL_S)
+        if stop.signal is not None:
+            _exit_watchdog(name).start()
         _drain(name, node, executor, stop)
     except (KeyboardInterrupt, ExternalShutdownException):
         pass
@@ -79,6 +82,19 @@ def run_node(
         rclpy.try_shutdown()
         for sig, handler in previous.items():
             signal.signal(sig, handler)
+
+
+def _exit_watchdog(name: str) -> threading.Timer:
+    """Leaves the process (code 0) if the stop has not finished within STOP_LIMIT_S: rclpy's
+    shutdown can hang (seen once in CI: a worker_node idle at teardown, SIGKILLed after 10 s)."""
+
+    def leave() -> None:
+        print(f"{name}: shutdown did not finish within {STOP_LIMIT_S:g} s; exiting", file=sys.stderr, flush=True)
+        os._exit(0)
+
+    timer = threading.Timer(STOP_LIMIT_S, leave)
+    timer.daemon = True
+    return timer
 
 
 def _drain(name: str, node: Node, executor: MultiThreadedExecutor, stop: StopRequest) -> None:
