@@ -209,21 +209,37 @@ def cmd_label(args: argparse.Namespace) -> int:
 
 
 def cmd_train(args: argparse.Namespace) -> int:
-    """Distil a teacher's labels: the worker's U-Net (stage 1) or the manager's network."""
+    """Train a learned policy: distil a teacher (worker stage 1, manager) or Q-learning (worker-q, joint)."""
     from packing_sim.config import load_config as load_section
 
     if args.role == "manager":
         from packing_planner.learning.manager_training import TrainManagerConfig as TrainConfig
         from packing_planner.learning.manager_training import train_manager as train_function
+    elif args.role in ("worker-q", "joint"):
+        from packing_planner.learning.q_learning import TrainQConfig as TrainConfig
+        from packing_planner.learning.q_learning import train_q as train_function
     else:
         from packing_planner.learning.distillation import TrainWorkerConfig as TrainConfig
         from packing_planner.learning.distillation import train_worker as train_function
 
-    train = load_section(args.config, TrainConfig) if args.config else TrainConfig()
+    if args.config:
+        train = load_section(args.config, TrainConfig)
+    else:
+        train = TrainConfig.joint() if args.role == "joint" else TrainConfig()
+    if args.role in ("worker-q", "joint") and bool(train.manager_init) != (args.role == "joint"):
+        print(f"error: {args.config}: `packing train joint` needs manager_init (the manager to start from), "
+              "`packing train worker-q` none (the worker alone, in the bounding-box order)", file=sys.stderr)
+        return 2
     config = load_config(args.packing_config)
     _pool, models = _load(config, argparse.Namespace(set="all", objects=args.objects, mesh_scale=args.mesh_scale,
                                                      workers=args.workers))
     last = train_function(train, config, models, resume=args.resume)
+    if args.role in ("worker-q", "joint"):
+        print(f"episode {last.get('episode')}: worker loss {last.get('train_loss')}, validation objects "
+              f"{last.get('validation_objects')}, J {last.get('validation_objective')} (HM: "
+              f"{last.get('hm_validation_objects')}, {last.get('hm_validation_objective')}); checkpoint, weights, "
+              f"log.csv and curve.png in {train.out}")
+        return 0
     print(f"step {last.get('step')}: train loss {last.get('train_loss', float('nan')):.4f}, validation agreement "
           f"{last.get('validation_agreement', float('nan')):.3f}; checkpoint, log.csv and curve.png in {train.out}")
     return 0
@@ -430,8 +446,10 @@ def build_parser() -> argparse.ArgumentParser:
     _add_common(p)
     p.set_defaults(func=cmd_label)
 
-    p = sub.add_parser("train", help="train a learned policy by distilling a teacher's labels (worker or manager)")
-    p.add_argument("role", choices=("worker", "manager"))
+    p = sub.add_parser("train", help="train a learned policy: distil a teacher's labels (worker, manager), "
+                                     "Q-learning of the worker from its stage-1 weights (worker-q) or of the "
+                                     "manager and the worker together (joint)")
+    p.add_argument("role", choices=("worker", "worker-q", "manager", "joint"))
     p.add_argument("--config", help="training YAML (default: config/train_ROLE.yaml's values)")
     p.add_argument("--packing-config", help="packing YAML the labels were made with (default: built-in)")
     p.add_argument("--resume", action="store_true", help="continue from the checkpoint in the output folder")

@@ -61,7 +61,7 @@ class TrainWorkerConfig:
             raise ValueError(f"target must be 'choice' or 'stability', got {self.target!r}")
 
 
-def _scores(net: PlacementUNet, samples: Sequence[WorkerSample]) -> list[torch.Tensor]:
+def candidate_scores(net: PlacementUNet, samples: Sequence[WorkerSample]) -> list[torch.Tensor]:
     """Per sample, the student's score of each of its candidates."""
     planes = torch.from_numpy(np.concatenate([s.planes for s in samples]))
     maps = net(planes)
@@ -81,7 +81,7 @@ def distillation_loss(net: PlacementUNet, samples: Sequence[WorkerSample], targe
     distributions; "stability": binary cross-entropy of each candidate's score
     (a logit) against whether it settled stable in the teacher's trial.
     """
-    scores = _scores(net, samples)
+    scores = candidate_scores(net, samples)
     if target == "stability":
         losses = [
             torch.nn.functional.binary_cross_entropy_with_logits(score.float(), torch.from_numpy(s.stable))
@@ -97,7 +97,7 @@ def agreement(net: PlacementUNet, samples: Sequence[WorkerSample], target: str =
     """"choice": share of samples whose highest-scored candidate is the teacher's; "stability": share of
     candidates whose predicted stability (logit > 0) is what the teacher's trial found."""
     with torch.inference_mode():
-        scores = _scores(net, samples)
+        scores = candidate_scores(net, samples)
     if target == "stability":
         hits = np.concatenate([(sc.float().numpy() > 0) == (s.stable > 0.5) for s, sc in zip(samples, scores)])
         return float(hits.mean())

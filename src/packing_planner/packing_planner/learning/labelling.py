@@ -7,7 +7,8 @@ benchmark's test cases); every decision it makes becomes one labelled state.
   the box heightmap it saw, the object (model name, scale, instance id: its
   per-orientation heightmaps are recomputed from the pool when training), the
   candidates the teacher tried (orientation index, row, col) with its scores
-  (higher is better, the teacher's choice highest) and the step's reward terms.
+  (higher is better, the teacher's choice highest), the one placed and the
+  step's reward terms.
 - Manager labels (a sequence teacher, see policies.sequence_teachers): the box
   heightmap, the top-K candidate objects in slot order (name, scale, instance
   id: their views are recomputed when training), the teacher's score per slot
@@ -50,16 +51,22 @@ _worker: dict[str, Any] = {}
 
 
 @dataclass
-class _Recorder:
-    """run_episode observer: one labelled state per decision that has a candidate set."""
+class WorkerRecorder:
+    """run_episode observer: one labelled state per decision that has a candidate set.
+
+    `taken` is the candidate actually placed (the highest-scored for a
+    teacher; any of them for an exploring policy).
+    """
 
     rows: list[dict[str, Any]] = field(default_factory=list)
 
     def __call__(self, state: PackingState, action: StepAction, reward: StepReward, next_state: PackingState) -> None:
         placement = action.decision.action
-        if placement is None or placement.candidates is None:
+        if placement is None or placement.candidates is None or len(placement.candidates) == 0:
             return
         candidates = placement.candidates
+        taken = np.flatnonzero((candidates.orientation_index == placement.orientation_index)
+                               & (candidates.row == placement.row) & (candidates.col == placement.col))
         self.rows.append({
             "box_heightmap": state.box_heightmap.astype(np.float16),
             "object_name": action.instance.model.name,
@@ -69,15 +76,16 @@ class _Recorder:
             "row": candidates.row,
             "col": candidates.col,
             "score": candidates.score,
+            "taken": int(taken[0]) if taken.size else int(np.argmax(candidates.score)),
             "reward": (reward.d_compactness, reward.d_pyramidality, reward.stability, reward.d_objective),
         })
 
 
 @dataclass
-class _SequenceRecorder:
-    """run_episode observer: one labelled manager state per decision, with the sequence teacher's slot scores."""
+class SequenceRecorder:
+    """run_episode observer: one labelled manager state per decision, with the sequence policy's slot scores."""
 
-    teacher: Any  # a sequence teacher: .scores maps instance id -> score of its last ranking
+    teacher: Any  # a sequence teacher or learned manager: .scores maps instance id -> score of its last ranking
     rows: list[dict[str, Any]] = field(default_factory=list)
 
     def __call__(self, state: PackingState, action: StepAction, reward: StepReward, next_state: PackingState) -> None:
@@ -162,6 +170,7 @@ def write_shard(path: Path, rows: Sequence[dict[str, Any]], case_seed: int) -> N
             "orientation_index": padded("orientation_index", -1, np.int16),
             "row": padded("row", -1, np.int16),
             "col": padded("col", -1, np.int16),
+            "taken": np.array([r["taken"] for r in rows], dtype=np.int64),
         }
     path.parent.mkdir(parents=True, exist_ok=True)
     handle, temporary = tempfile.mkstemp(dir=path.parent, suffix=".npz.tmp")
@@ -201,7 +210,7 @@ def _label_rows(case: list[ObjectInstance], case_seed: int, teacher: str, set_na
     simulator: PackingSimulator = _worker["simulator"]
     heightmaps, _ = case_heightmaps(case, config)
     sequence, policy = make_method(teacher, config, seed=case_seed)
-    recorder = _SequenceRecorder(sequence) if teacher_role(teacher) == MANAGER else _Recorder()
+    recorder = SequenceRecorder(sequence) if teacher_role(teacher) == MANAGER else WorkerRecorder()
     simulator.reset()
     placer = PolicyPlacer(policy, heightmaps, config.box.pixel_size, trials=simulator)
     plan = PackingPlan(method=teacher, set_name=set_name, seed=case_seed, items=len(case))

@@ -60,22 +60,43 @@ class LabelledSequenceStates:
         self._models = {model.name: model for model in models}
         self._states: list[tuple[int, int]] = []
         self._arrays: list[dict[str, np.ndarray]] = []
-        for path in paths:
-            with np.load(path) as data:
-                arrays = {key: data[key] for key in data.files}
-            if "chosen" not in arrays:
-                if arrays["reward"].shape[0] == 0:
-                    continue
-                raise LabelDataError(f"{path} holds worker labels, not manager labels (label with a sequence teacher)")
-            unknown = sorted(set(arrays["object_name"][arrays["object_name"] != ""]) - set(self._models))
-            if unknown:
-                raise LabelDataError(f"{path} names objects the pool does not have: {', '.join(unknown[:5])}")
-            self._arrays.append(arrays)
-            self._states += [(len(self._arrays) - 1, i) for i in range(arrays["chosen"].size)]
-        if not self._states:
-            raise LabelDataError(f"the label shards ({len(paths)}) hold no manager states")
         self._built: dict[int, ManagerSample] = {}
         self._views: dict[tuple[str, float], tuple[np.ndarray, np.ndarray]] = {}
+        for path in paths:
+            self.add(path)
+        if paths and not self._states:
+            raise LabelDataError(f"the label shards ({len(paths)}) hold no manager states")
+
+    def add(self, path: Path) -> list[int]:
+        """The states of one more shard; their indices."""
+        with np.load(path) as data:
+            arrays = {key: data[key] for key in data.files}
+        if "chosen" not in arrays:
+            if arrays["reward"].shape[0] == 0:
+                return []
+            raise LabelDataError(f"{path} holds worker labels, not manager labels (label with a sequence teacher)")
+        unknown = sorted(set(arrays["object_name"][arrays["object_name"] != ""]) - set(self._models))
+        if unknown:
+            raise LabelDataError(f"{path} names objects the pool does not have: {', '.join(unknown[:5])}")
+        self._arrays.append(arrays)
+        first = len(self._states)
+        self._states += [(len(self._arrays) - 1, i) for i in range(arrays["chosen"].size)]
+        return list(range(first, len(self._states)))
+
+    def forget(self, indices: Sequence[int]) -> None:
+        """Drop the built planes of these states (they are rebuilt if sampled again)."""
+        for index in indices:
+            self._built.pop(index, None)
+
+    def taken(self, index: int) -> int:
+        """The slot packed in state `index`."""
+        shard, i = self._states[index]
+        return int(self._arrays[shard]["chosen"][i])
+
+    def reward(self, index: int) -> float:
+        """The step's dJ."""
+        shard, i = self._states[index]
+        return float(self._arrays[shard]["reward"][i][3])
 
     def __len__(self) -> int:
         return len(self._states)

@@ -88,7 +88,8 @@ def plot_curve(path: Path, rows: Sequence[dict[str, float]], loss_label: str,
     steps = [r["step"] for r in rows]
     figure, axes = plt.subplots(1, 1 + len(panels), figsize=(4.5 * (1 + len(panels)), 3.5))
     axes[0].plot(steps, [r["train_loss"] for r in rows], label="train")
-    axes[0].plot(steps, [r["validation_loss"] for r in rows], label="validation")
+    if any(r.get("validation_loss") is not None for r in rows):
+        axes[0].plot(steps, [r["validation_loss"] for r in rows], label="validation")
     axes[0].set(xlabel="step", ylabel=loss_label)
     axes[0].legend()
     for axis, (field, label) in zip(axes[1:], panels):

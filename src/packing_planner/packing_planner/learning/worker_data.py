@@ -79,18 +79,39 @@ class LabelledStates:
         self._models = {model.name: model for model in models}
         self._states: list[tuple[Path, int]] = []
         self._arrays: dict[Path, dict[str, np.ndarray]] = {}
-        for path in paths:
-            with np.load(path) as data:
-                arrays = {key: data[key] for key in data.files}
-            unknown = sorted(set(arrays["object_name"]) - set(self._models))
-            if unknown:
-                raise LabelDataError(f"{path} names objects the pool does not have: {', '.join(unknown[:5])}")
-            self._arrays[path] = arrays
-            self._states += [(path, i) for i in range(arrays["scale"].size)]
-        if not self._states:
-            raise LabelDataError(f"the label shards ({len(paths)}) hold no states")
         self._built: dict[int, WorkerSample] = {}
         self._heightmaps = lru_cache(maxsize=512)(self._object_heightmaps)
+        for path in paths:
+            self.add(path)
+        if paths and not self._states:
+            raise LabelDataError(f"the label shards ({len(paths)}) hold no states")
+
+    def add(self, path: Path) -> list[int]:
+        """The states of one more shard; their indices."""
+        with np.load(path) as data:
+            arrays = {key: data[key] for key in data.files}
+        unknown = sorted(set(arrays["object_name"]) - set(self._models))
+        if unknown:
+            raise LabelDataError(f"{path} names objects the pool does not have: {', '.join(unknown[:5])}")
+        self._arrays[path] = arrays
+        first = len(self._states)
+        self._states += [(path, i) for i in range(arrays["scale"].size)]
+        return list(range(first, len(self._states)))
+
+    def forget(self, indices: Sequence[int]) -> None:
+        """Drop the built planes of these states (they are rebuilt if sampled again)."""
+        for index in indices:
+            self._built.pop(index, None)
+
+    def taken(self, index: int) -> int:
+        """The candidate placed in state `index` (a rollout's action), by its position among the candidates."""
+        path, i = self._states[index]
+        return int(self._arrays[path]["taken"][i])
+
+    def reward(self, index: int) -> float:
+        """The step's dJ."""
+        path, i = self._states[index]
+        return float(self._arrays[path]["reward"][i][3])
 
     def __len__(self) -> int:
         return len(self._states)
