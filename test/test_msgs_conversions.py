@@ -461,3 +461,11 @@ def test_invalid_image_summary_says_why():
     msg.encoding = "bgr8"
     summary = message_to_dict(msg, summarize_images=True)
     assert "accepted encodings" in summary["invalid"] and len(summary["first_bytes"]) == 8
+
+
+def test_a_plan_holder_names_its_owner_and_differs_per_plan():
+    from packing_msgs_py.scene_hold import holder_owner, plan_holder
+
+    first, second = plan_holder("/packing/manager"), plan_holder("/packing/manager")
+    assert first != second and holder_owner(first) == holder_owner(second) == "/packing/manager"
+    assert holder_owner("someone else") == "someone else"

@@ -75,7 +75,8 @@ def test_the_double_dqn_target_takes_the_online_argmax_valued_by_the_target_netw
     q_frozen = [float(maps_frozen[p, r, c]) for p, (r, c) in zip(sample.plane, sample.cell)]
     targets = torch.tensor([2.0 + 0.5 * q_frozen[int(np.argmax(q_online))], -1.0])
     expected = torch.nn.functional.smooth_l1_loss(torch.tensor([q_online[1], q_online[0]]), targets)
-    assert float(double_dqn_loss(candidate_scores, online, frozen, batch, 0.5, 100.0).detach()) == pytest.approx(float(expected), rel=1e-5)
+    loss = double_dqn_loss(candidate_scores, online, frozen, batch, 0.5, 100.0)
+    assert float(loss.detach()) == pytest.approx(float(expected), rel=1e-5)
 
 
 def test_q_updates_on_a_fixed_batch_lower_the_loss(straight, models):

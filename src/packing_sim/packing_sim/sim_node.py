@@ -48,6 +48,7 @@ from packing_msgs_py import (
     object_views_to_msg,
     pose_to_msg,
 )
+from packing_msgs_py.scene_hold import holder_owner
 from packing_sim.case_spec import CaseSpec, CaseSpecError, UnusableObject, build_case, case_spec_from_request
 from packing_sim.node_runner import run_node, service_callback
 from packing_sim.config import ConfigError, SceneConfig
@@ -63,7 +64,6 @@ LATCHED_QOS = QoSProfile(depth=1, durability=DurabilityPolicy.TRANSIENT_LOCAL, r
 
 
 DEFAULT_HOLD_TIMEOUT = 60.0  # s without a call after which a plan's hold on the scene lapses
-PLAN_SEPARATOR = " plan "  # a holder is "OWNER plan ID": a reset by the same owner replaces its own hold
 
 
 class SceneError(ValueError):
@@ -92,7 +92,7 @@ class Scene:
         it does not belong to. The owner of a hold may reset over it (its next plan)."""
         if not self.holder or time.monotonic() - self.last_call > self.hold_timeout:
             return False
-        if holder and holder.split(PLAN_SEPARATOR)[0] == self.holder.split(PLAN_SEPARATOR)[0]:
+        if holder and holder_owner(holder) == holder_owner(self.holder):
             return False
         return scene_id != self.scene_id
 

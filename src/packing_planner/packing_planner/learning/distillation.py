@@ -29,7 +29,7 @@ from packing_sim.object_model import ObjectModel
 
 from packing_planner.learning.placement_net import PlacementUNet
 from packing_planner.learning.student_inputs import CHANNELS
-from packing_planner.learning.training_io import TrainingRun, plot_curve, save_checkpoint, write_log
+from packing_planner.learning.training_io import TrainingRun, gradient_step, plot_curve, save_checkpoint, write_log
 from packing_planner.learning.worker_data import SYMMETRIES, LabelledStates, WorkerSample, shard_paths
 from packing_planner.settings import PackingConfig
 
@@ -135,13 +135,11 @@ def train_worker(
             batch = [states.sample(int(i), int(k)) for i, k in zip(picks, symmetries)]
             with torch.autocast("cpu", dtype=torch.bfloat16, enabled=bf16):
                 loss = distillation_loss(net, batch, train.target)
-            optimizer.zero_grad()
-            loss.backward()
-            optimizer.step()
+            loss_value = gradient_step(optimizer, loss)
             step += 1
             bar.update()
             if step % train.log_every == 0 or step == train.steps:
-                rows.append(_log_row(net, states, validation_ids, step, float(loss.detach()), time.monotonic() - start,
+                rows.append(_log_row(net, states, validation_ids, step, loss_value, time.monotonic() - start,
                                      train.target))
                 bar.set_postfix(loss=f"{rows[-1]['train_loss']:.3f}", agree=f"{rows[-1]['validation_agreement']:.2f}")
             if time.monotonic() - last_save > 60 * train.checkpoint_minutes or step == train.steps:

@@ -36,7 +36,14 @@ from packing_planner.learning.learned_sequence import LearnedSequence, LoadedMan
 from packing_planner.learning.manager_data import LabelledSequenceStates, ManagerSample
 from packing_planner.learning.manager_inputs import CHANNELS
 from packing_planner.learning.manager_net import ManagerNet
-from packing_planner.learning.training_io import TrainingRun, half_precision, plot_curve, save_checkpoint, write_log
+from packing_planner.learning.training_io import (
+    TrainingRun,
+    gradient_step,
+    half_precision,
+    plot_curve,
+    save_checkpoint,
+    write_log,
+)
 from packing_planner.learning.worker_data import shard_paths
 from packing_planner.policies.placement import HeightmapMinimization
 from packing_planner.settings import PackingConfig
@@ -167,15 +174,13 @@ def train_manager(
             net.train()
             with torch.autocast("cpu", dtype=torch.bfloat16, enabled=bf16):
                 loss = manager_loss(net, [states.sample(int(i)) for i in picks])
-            optimizer.zero_grad()
-            loss.backward()
-            optimizer.step()
+            loss_value = gradient_step(optimizer, loss)
             step += 1
             bar.update()
             if step % train.log_every == 0 or step == train.steps:
                 run_episodes = episodes is not None and (step % train.episode_every == 0 or step == train.steps)
                 rows.append(_log_row(net, states, validation_ids, episodes if run_episodes else None, train, step,
-                                     float(loss.detach()), time.monotonic() - start))
+                                     loss_value, time.monotonic() - start))
                 bar.set_postfix(loss=f"{rows[-1]['train_loss']:.3f}", agree=f"{rows[-1]['validation_agreement']:.2f}")
             if time.monotonic() - last_save > 60 * train.checkpoint_minutes or step == train.steps:
                 described = {"train_config": asdict(train), "channels": CHANNELS, "role": "manager",

@@ -55,7 +55,7 @@ from packing_planner.learning.manager_training import VALIDATION_SEED, batch_ten
 from packing_planner.learning.placement_net import PlacementUNet, bf16_supported
 from packing_planner.learning.replay import ReplayBuffer, Transition
 from packing_planner.learning.student_inputs import CHANNELS as WORKER_CHANNELS
-from packing_planner.learning.training_io import half_precision, plot_curve, save_checkpoint, write_log
+from packing_planner.learning.training_io import gradient_step, half_precision, plot_curve, save_checkpoint, write_log
 from packing_planner.learning.worker_data import SYMMETRIES, LabelledStates
 from packing_planner.policies.methods import SEQUENCES
 from packing_planner.policies.placement import HeightmapMinimization
@@ -130,14 +130,12 @@ class QLearner:
         self.net.train()
         with torch.autocast("cpu", dtype=torch.bfloat16, enabled=bf16):
             loss = double_dqn_loss(self.score, self.net, self.target, batch, train.discount, train.reward_scale)
-        self.optimizer.zero_grad()
-        loss.backward()
-        self.optimizer.step()
+        value = gradient_step(self.optimizer, loss)
         self.steps += 1
         if self.steps % train.target_every == 0:
             self.target.load_state_dict(self.net.state_dict())
         self.net.eval()
-        return float(loss.detach())
+        return value
 
     def state(self) -> dict[str, Any]:
         return {"model": self.net.state_dict(), "target_model": self.target.state_dict(),

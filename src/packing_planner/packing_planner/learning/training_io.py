@@ -48,6 +48,14 @@ class TrainingRun:
                 "log": self.rows, "numpy_rng": self.rng.bit_generator.state, "torch_rng": torch.get_rng_state()}
 
 
+def gradient_step(optimizer: torch.optim.Optimizer, loss: torch.Tensor) -> float:
+    """One optimizer step on `loss`; its value."""
+    optimizer.zero_grad()
+    loss.backward()
+    optimizer.step()
+    return float(loss.detach())
+
+
 def read_checkpoint(path: Path, what: str) -> Any:
     """torch.load on the CPU; CheckpointError naming `what` and the file when it cannot be read."""
     try:

@@ -59,8 +59,8 @@ from packing_msgs_py import (
     pose_to_msg,
 )
 from packing_msgs_py.plan import PackingPlan, PlannedPlacement
+from packing_msgs_py.scene_hold import plan_holder
 from packing_sim.case_spec import CaseSpec, CaseSpecError, case_spec_from_request, check_case_spec
-from packing_sim.sim_node import PLAN_SEPARATOR
 from packing_sim.node_runner import action_callback, failed_response, run_node, service_callback
 from packing_sim.config import BoxSpec, ConfigError
 from packing_planner.settings import PackingConfig
@@ -314,7 +314,7 @@ class ManagerNode(Node):
 
         `with_arm`: closed loop, sim_node's UR5 carries out each placement.
         """
-        plan_id = f"{self.owner}{PLAN_SEPARATOR}{uuid.uuid4().hex[:8]}"
+        plan_id = plan_holder(self.owner)
         reset = ResetScene.Request(
             object_names=list(spec.object_names), object_set=spec.object_set, items=spec.items, seed=spec.seed,
             mesh_paths=list(spec.mesh_paths), mesh_scale=spec.mesh_scale, skip_views=True,  # heuristics need no views
