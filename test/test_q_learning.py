@@ -131,3 +131,14 @@ def test_a_tiny_joint_run_updates_the_manager_every_few_episodes_and_ships_both_
         assert shard["chosen"].size == 6 and np.all(np.isfinite(shard["score"][0][:3]))
     assert load_manager(tmp_path / "manager.pt").factor == 4
     assert load_worker(tmp_path / "worker.pt").target == "q"
+
+
+def test_the_cli_refuses_a_joint_run_without_a_manager_and_a_worker_run_with_one(tmp_path, capsys):
+    from packing_planner.cli import main
+
+    worker_only, joint = tmp_path / "worker.yaml", tmp_path / "joint.yaml"
+    worker_only.write_text("manager_init: ''\n")
+    joint.write_text("manager_init: default\n")
+    assert main(["train", "joint", "--config", str(worker_only)]) == 2
+    assert "needs manager_init" in capsys.readouterr().err
+    assert main(["train", "worker-q", "--config", str(joint)]) == 2
