@@ -380,8 +380,8 @@ def train_q(train: TrainQConfig, config: PackingConfig, models: Sequence[ObjectM
         simulator.close()
     write_log(out / "log.csv", rows, LOG_FIELDS)
     plot_curve(out / "curve.png", [r for r in rows if r["train_loss"] is not None], "Huber loss (0.01 J)", [
-        ("validation_objects", "validation objects packed (greedy)"),
-        ("validation_objective", "validation J (greedy)"),
+        ("validation_objects", "validation objects packed (greedy)", "hm_validation_objects"),
+        ("validation_objective", "validation J (greedy)", "hm_validation_objective"),
     ])
     return rows[-1] if rows else {}
 

@@ -84,8 +84,11 @@ def write_log(path: Path, rows: Sequence[dict[str, float]], fields: Sequence[str
 
 
 def plot_curve(path: Path, rows: Sequence[dict[str, float]], loss_label: str,
-               panels: Sequence[tuple[str, str]]) -> None:
-    """Loss (train and validation) on the left, then one panel per (log field, label)."""
+               panels: Sequence[tuple[str, ...]]) -> None:
+    """Loss (train and validation) on the left, then one panel per (log field, label[, reference field]).
+
+    A reference field (a baseline on the same validation cases) is drawn dashed.
+    """
     import matplotlib
 
     matplotlib.use("Agg")
@@ -100,9 +103,13 @@ def plot_curve(path: Path, rows: Sequence[dict[str, float]], loss_label: str,
         axes[0].plot(steps, [r["validation_loss"] for r in rows], label="validation")
     axes[0].set(xlabel="step", ylabel=loss_label)
     axes[0].legend()
-    for axis, (field, label) in zip(axes[1:], panels):
+    for axis, (field, label, *reference) in zip(axes[1:], panels):
         points = [(r["step"], r[field]) for r in rows if r.get(field) is not None]
-        axis.plot([p[0] for p in points], [p[1] for p in points], marker=".")
+        axis.plot([p[0] for p in points], [p[1] for p in points], marker=".", label="learned")
+        for name in reference:
+            base = [(r["step"], r[name]) for r in rows if r.get(name) is not None and r.get(field) is not None]
+            axis.plot([p[0] for p in base], [p[1] for p in base], linestyle="--", label="HM")
+            axis.legend()
         axis.set(xlabel="step", ylabel=label)
     figure.tight_layout()
     figure.savefig(path, dpi=100)
