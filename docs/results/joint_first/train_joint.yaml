@@ -1,0 +1,26 @@
+# the run's config (packing train joint --config ...), written from its checkpoint
+worker_init: out/train_worker_q/worker.pt
+manager_init: default
+out: out/train_joint
+seed: 0
+set: hard
+items: 50
+width: 16
+factor: 2
+candidates: 8
+discount: 0.5
+reward_scale: 100.0
+learning_rate: 0.0001
+batch: 16
+episodes: 30
+updates_per_episode: 16
+manager_every: 4
+manager_updates: 20
+replay_episodes: 200
+target_every: 100
+epsilon_start: 0.3
+epsilon_end: 0.05
+epsilon_episodes: 20
+validate_every: 10
+validation_episodes: 2
+checkpoint_minutes: 5.0
