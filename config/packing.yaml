@@ -18,6 +18,7 @@ sim:
   object_density: 500.0
   freeze_settled: true
   inside_tolerance: 0.003  # m: packed = settled mesh inside floor, walls and lid within this
+  scan_geometry: visual  # the box scan ray casts visual meshes, or "collision": the convex parts physics collides
 pool:
   sources: [ycb, pybullet]
   min_largest_side: 0.07   # leave out dice, marbles, nuts, small fruit and balls
@@ -41,6 +42,7 @@ objective:
   gamma: 0.25
 heightmaps:
   height_quantum: 0.001
+  object_geometry: visual  # object top/bottom heightmaps of the visual mesh, or "collision" (its convex parts)
 heuristics:
   hm_resolution: 100
   hm_tie_break: 0.01

@@ -286,3 +286,36 @@ def test_bad_inputs_are_rejected_with_clear_messages():
 
 def _heightmaps_with(mesh, pixel_size=PIXEL, height_quantum=QUANTUM):
     return oriented_heightmaps(mesh, ORIENTATIONS[:1], pixel_size, height_quantum, np.zeros(3))
+
+
+def test_object_heightmaps_of_the_collision_parts_fill_what_physics_fills(tmp_path):
+    """heightmaps.object_geometry 'collision': the top over a U's cavity is its hull's, not the plate's."""
+    import dataclasses
+
+    import trimesh
+
+    from packing_planner.settings import HeightmapConfig, PackingConfig
+    from packing_sim.object_model import MeshError, ObjectInstance, ObjectModel
+
+    parts = [trimesh.creation.box((0.10, 0.04, 0.01))]
+    for x in (-0.045, 0.045):
+        post = trimesh.creation.box((0.01, 0.04, 0.05))
+        post.apply_translation((x, 0.0, 0.03))
+        parts.append(post)
+    u_shape = trimesh.util.concatenate(parts)
+    visual, hull = tmp_path / "u.obj", tmp_path / "hull.obj"
+    u_shape.export(visual)
+    u_shape.convex_hull.export(hull)
+    model = ObjectModel("u", str(visual), str(visual), str(hull), 1e-4, tuple(u_shape.extents), (0.0, 0.0, 0.0),
+                        0.5, 0.5, 0.2, True, "hard")
+    tops = {}
+    for geometry in ("visual", "collision"):
+        config = PackingConfig(heightmaps=HeightmapConfig(object_geometry=geometry))
+        upright = instance_heightmaps(ObjectInstance(0, model, 1.0), config)[0]
+        tops[geometry] = float(upright.top[upright.top.shape[0] // 2, upright.top.shape[1] // 2])
+    assert tops["visual"] == pytest.approx(0.01, abs=0.002) and tops["collision"] == pytest.approx(0.06, abs=0.002)
+    with pytest.raises(MeshError, match="convex decomposition"):
+        instance_heightmaps(ObjectInstance(0, dataclasses.replace(model, collision_path=""), 1.0),
+                            PackingConfig(heightmaps=HeightmapConfig(object_geometry="collision")))
+    with pytest.raises(ValueError, match="object_geometry"):
+        HeightmapConfig(object_geometry="hull")

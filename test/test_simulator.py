@@ -352,3 +352,33 @@ def test_try_place_reports_the_outcome_and_leaves_the_scene_as_it_was(cuboid_mod
         assert placed.stable and sim.placed_count == 2
         assert np.allclose(sim.scan_heightmap()[before > 0], before[before > 0], atol=1e-6)
         assert ledge.stable
+
+
+@pytest.fixture
+def u_with_solid_hull(make_model, tmp_path):
+    """A U whose collision shape is its convex hull (a solid block): visual and physical tops differ."""
+    import dataclasses
+
+    parts = [
+        _cuboid((0.10, 0.04, 0.01)),
+        _cuboid((0.01, 0.04, 0.05), (-0.045, 0.0, 0.01)),
+        _cuboid((0.01, 0.04, 0.05), (0.045, 0.0, 0.01)),
+    ]
+    visual = make_model("u_visual", trimesh.util.concatenate(parts), parts)
+    hull_path = tmp_path / "u_hull.obj"
+    trimesh.util.concatenate(parts).convex_hull.export(hull_path)
+    return dataclasses.replace(visual, collision_path=str(hull_path))
+
+
+@pytest.mark.parametrize("geometry, cavity_height", [("visual", 0.01), ("collision", 0.06)])
+def test_the_scan_shows_the_visual_mesh_or_what_physics_collides(u_with_solid_hull, geometry, cavity_height):
+    with PackingSimulator(BOX, SimConfig(scan_geometry=geometry)) as sim:
+        sim.place(ObjectInstance(0, u_with_solid_hull, 1.0), np.array([0.20, 0.20, 0.0]), UPRIGHT)
+        heightmap = sim.scan_heightmap()
+    rows, cols = _footprint((0.18, 0.22), (0.19, 0.21))  # over the cavity between the posts
+    assert np.allclose(heightmap[rows, cols], cavity_height, atol=REST_TOLERANCE)
+
+
+def test_an_unknown_scan_geometry_is_refused():
+    with pytest.raises(ValueError, match="scan_geometry"):
+        SimConfig(scan_geometry="hull")

@@ -43,6 +43,12 @@ class HeightmapConfig:
     """Object heightmap rendering."""
 
     height_quantum: float = 0.001  # bottom heightmaps are floored to this step (m)
+    object_geometry: str = "visual"  # top/bottom heightmaps of the visual mesh or of the collision parts
+
+    def __post_init__(self) -> None:
+        if self.object_geometry not in ("visual", "collision"):
+            raise ValueError(f"heightmaps.object_geometry must be 'visual' or 'collision', "
+                             f"got {self.object_geometry!r}")
 
 
 @dataclass(frozen=True)

@@ -65,8 +65,13 @@ class SimConfig:
     # within this margin: resting contacts lift stacks by 0.5-2 mm, and visual meshes poke up
     # to ~2.5 mm past their convex collision parts into walls and floor (measured).
     inside_tolerance: float = 0.003
+    # The box scan ray casts each object's visual mesh, or the convex parts physics collides
+    # ("collision": what the next object will actually land on).
+    scan_geometry: str = "visual"
 
     def __post_init__(self) -> None:
+        if self.scan_geometry not in ("visual", "collision"):
+            raise ValueError(f"sim.scan_geometry must be 'visual' or 'collision', got {self.scan_geometry!r}")
         if not self.inside_tolerance >= 0:
             raise ValueError(f"sim.inside_tolerance must be 0 or more metres, got {self.inside_tolerance}")
 

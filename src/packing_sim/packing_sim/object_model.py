@@ -14,6 +14,9 @@ import numpy as np
 import trimesh
 
 
+GEOMETRIES = ("visual", "collision")  # which shape of an object a heightmap is taken of
+
+
 class MeshError(ValueError):
     """A mesh file cannot be used (unreadable, empty, zero volume, too large ...)."""
 
@@ -45,6 +48,13 @@ class ObjectModel:
         """The canonical mesh (loaded once per process)."""
         return trimesh.load(self.mesh_path, force="mesh", process=False)
 
+    @cached_property
+    def collision_mesh(self) -> trimesh.Trimesh:
+        """The convex parts physics collides, as one mesh in the canonical frame (loaded once per process)."""
+        if not self.collision_path:
+            raise MeshError(self.mesh_path, "no convex decomposition yet (make the case physics-ready first)")
+        return trimesh.load(self.collision_path, force="mesh", process=False)
+
     @property
     def bbox_volume(self) -> float:
         return float(np.prod(self.extents))
@@ -74,8 +84,11 @@ class ObjectInstance:
     def center_of_mass(self) -> np.ndarray:
         return np.asarray(self.model.center_of_mass) * self.scale
 
-    def scaled_mesh(self) -> trimesh.Trimesh:
-        """A copy of the canonical mesh scaled by this instance's factor."""
-        mesh = self.model.mesh.copy()
+    def scaled_mesh(self, geometry: str = "visual") -> trimesh.Trimesh:
+        """A copy of the canonical mesh ("visual") or of the convex parts physics collides ("collision"),
+        scaled by this instance's factor."""
+        if geometry not in GEOMETRIES:
+            raise ValueError(f"geometry must be one of {GEOMETRIES}, got {geometry!r}")
+        mesh = (self.model.mesh if geometry == "visual" else self.model.collision_mesh).copy()
         mesh.apply_scale(self.scale)
         return mesh

@@ -61,11 +61,12 @@ class PlacementOutcome:
 
 @dataclass(frozen=True, eq=False)
 class _SceneBody:
-    """An object left in the scene, with its scaled visual mesh in the canonical frame."""
+    """An object left in the scene, with its scaled visual mesh and its scanned mesh in the canonical frame."""
 
     instance: ObjectInstance
-    vertices: np.ndarray  # (n, 3) metres
+    vertices: np.ndarray  # (n, 3) metres, visual mesh (the inside-box test)
     faces: np.ndarray  # (m, 3)
+    scanned: tuple[np.ndarray, np.ndarray]  # (vertices, faces) the box scan ray casts (sim.scan_geometry)
 
 
 def points_inside_box(points: np.ndarray, box: BoxSpec, tolerance: float) -> bool:
@@ -149,7 +150,9 @@ class PackingSimulator:
         settled_position, settled_quaternion, rotation = self._canonical_pose(body_id, instance)
         bbox_centre = settled_position + rotation @ np.array([0.0, 0.0, instance.extents[2] / 2])
         mesh = instance.scaled_mesh()
-        body = _SceneBody(instance, np.asarray(mesh.vertices, dtype=float), np.asarray(mesh.faces))
+        scanned = mesh if self._sim.scan_geometry == "visual" else instance.scaled_mesh("collision")
+        body = _SceneBody(instance, np.asarray(mesh.vertices, dtype=float), np.asarray(mesh.faces),
+                          (np.asarray(scanned.vertices, dtype=float), np.asarray(scanned.faces)))
         in_scene = not self._fell_out(bbox_centre)
         inside_box = in_scene and points_inside_box(
             body.vertices @ rotation.T + settled_position, self._box, self._sim.inside_tolerance
@@ -200,14 +203,15 @@ class PackingSimulator:
     def scan_heightmap(self) -> np.ndarray:
         """Top-down scan of the box: float32 box.shape, rows along x, height above the floor.
 
-        Heights at the pixel centres, ray cast from every object's visual mesh in
-        its current pose, clipped to [0, box.height].
+        Heights at the pixel centres, ray cast from every object's visual mesh
+        (or its collision parts, sim.scan_geometry) in its current pose, clipped
+        to [0, box.height].
         """
         self._require_client()
         poses = {}
         for body_id, body in self._bodies.items():
             position, _quaternion, rotation = self._canonical_pose(body_id, body.instance)
-            poses[body_id] = BodyPose(body.vertices, body.faces, position, rotation)
+            poses[body_id] = BodyPose(*body.scanned, position, rotation)
         return self._scanner.scan(poses)
 
     def render_image(self, width: int = 640, height: int = 480) -> np.ndarray:

@@ -145,7 +145,7 @@ def instance_heightmaps(
 ) -> list[OrientedHeightmaps]:
     """Heightmaps of a scaled instance over the configured orientation set, at box resolution."""
     return oriented_heightmaps(
-        instance.scaled_mesh(),
+        instance.scaled_mesh(config.heightmaps.object_geometry),
         orientation_set(config.orientations),
         config.box.pixel_size,
         config.heightmaps.height_quantum,
