@@ -52,3 +52,14 @@ def test_unreadable_and_invalid_files(tmp_path):
     bad.write_text("box: [unclosed\n")
     with pytest.raises(ConfigError, match="not valid YAML"):
         load_config(bad)
+
+
+def test_the_collision_geometry_config_switches_both_heightmaps_and_nothing_else():
+    from packing_planner.settings import HeightmapConfig, PackingConfig, load_config
+    from packing_sim.config import SimConfig
+
+    config = load_config(ROOT / "config" / "collision_geometry.yaml")
+    assert config.sim == SimConfig(scan_geometry="collision")
+    assert config.heightmaps == HeightmapConfig(object_geometry="collision")
+    assert config == PackingConfig(sim=SimConfig(scan_geometry="collision"),
+                                   heightmaps=HeightmapConfig(object_geometry="collision"))
