@@ -84,11 +84,7 @@ class LearnedPlacement(HeightmapMinimization):
             for k in range(min(self.worker.candidates, candidates.score.size))
         ]
         scores = self.score(box_heightmap, choices)
-        if self.worker.target == "stability":  # hm-check's rule with predicted stability
-            stable = np.flatnonzero(scores > 0)
-            best = int(stable[0]) if stable.size else 0
-        else:
-            best = int(np.argmax(scores))
+        best = self.pick(scores)
         tried = PlacementCandidates(
             np.array([c.heightmaps.orientation.index for c in choices], dtype=np.int64),
             np.array([c.row for c in choices], dtype=np.int64),
@@ -96,6 +92,13 @@ class LearnedPlacement(HeightmapMinimization):
             scores.astype(np.float64),
         )
         return replace(choices[best], score=float(scores[best]), candidates=tried)
+
+    def pick(self, scores: np.ndarray) -> int:
+        """The index of the candidate to place, from their scores."""
+        if self.worker.target == "stability":  # hm-check's rule with predicted stability
+            stable = np.flatnonzero(scores > 0)
+            return int(stable[0]) if stable.size else 0
+        return int(np.argmax(scores))
 
     def score(self, box_heightmap: np.ndarray, choices: Sequence[PlacementChoice]) -> np.ndarray:
         """The U-Net's score of each candidate placement."""

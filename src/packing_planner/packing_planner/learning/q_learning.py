@@ -31,7 +31,7 @@ from __future__ import annotations
 
 import copy
 import time
-from dataclasses import asdict, dataclass, field, replace
+from dataclasses import asdict, dataclass, field
 from pathlib import Path
 from typing import Any, Callable, Sequence
 
@@ -175,18 +175,11 @@ class ExploringPlacement(LearnedPlacement):
     def __init__(self, config: PackingConfig, worker: LoadedWorker, epsilon: float, rng: np.random.Generator
                  ) -> None:
         super().__init__(config.box, config.heuristics, worker)
-        self.epsilon, self.rng, self._scored = epsilon, rng, []
+        self.epsilon, self.rng = epsilon, rng
 
-    def choose(self, box_heightmap, heightmaps):
-        choice = super().choose(box_heightmap, heightmaps)
-        if choice is None or choice.candidates is None or self.rng.random() >= self.epsilon:
-            return choice
-        k = int(self.rng.integers(len(choice.candidates)))
-        return replace(self._scored[k], score=float(choice.candidates.score[k]), candidates=choice.candidates)
-
-    def score(self, box_heightmap, choices):
-        self._scored = list(choices)
-        return super().score(box_heightmap, choices)
+    def pick(self, scores: np.ndarray) -> int:
+        best = super().pick(scores)
+        return int(self.rng.integers(len(scores))) if self.rng.random() < self.epsilon else best
 
 
 class ExploringSequence(LearnedSequence):
@@ -244,9 +237,7 @@ def _initial_learners(train: TrainQConfig, bf16: bool) -> _Learners:
     """The stage-1 (or a fresh) worker and, when asked for, the distilled manager."""
     if train.worker_init:
         stage1 = load_worker(Path(train.worker_init))
-        net = PlacementUNet(len(WORKER_CHANNELS), stage1.net.head.in_channels)
-        net.load_state_dict(stage1.net.state_dict())
-        factor = stage1.factor
+        net, factor = stage1.net, stage1.factor
     else:
         net, factor = PlacementUNet(len(WORKER_CHANNELS), train.width), train.factor
     learners = _Learners(QLearner(_fast(net, bf16), candidate_scores, train.learning_rate), factor, train.candidates)
@@ -255,7 +246,7 @@ def _initial_learners(train: TrainQConfig, bf16: bool) -> _Learners:
         if not path:
             raise ValueError("manager_init 'default': no shipped manager checkpoint; give its file")
         loaded = load_manager(Path(path))
-        learners.manager = QLearner(_fast(copy.deepcopy(loaded.net), bf16), slot_scores, train.learning_rate)
+        learners.manager = QLearner(_fast(loaded.net, bf16), slot_scores, train.learning_rate)
         learners.manager_factor, learners.manager_resolution = loaded.factor, loaded.resolution
     return learners
 
