@@ -142,3 +142,20 @@ def test_the_stability_target_trains_on_each_candidates_settled_flag(labelled, t
     assert load_worker(out / CHECKPOINT_NAME).target == "stability"
     with pytest.raises(ValueError, match="target must be"):
         TrainWorkerConfig(target="height")
+
+
+def test_labels_of_collision_geometry_train_on_the_objects_convex_parts(labelled):
+    import dataclasses
+
+    from packing_planner.geometry.object_heightmaps import instance_heightmaps
+    from packing_sim.object_model import ObjectInstance
+    from packing_sim.object_sets import with_collision
+
+    models, labels = labelled
+    config = dataclasses.replace(CONFIG, heightmaps=dataclasses.replace(CONFIG.heightmaps, object_geometry="collision"))
+    assert not models[0].collision_path  # as the pool loads it: no decomposition yet
+    states = LabelledStates(shard_paths(labels), config, models, factor=2, temperature=0.002)
+    built = states.object_heightmaps(models[0].name, 1.0)
+    expected = instance_heightmaps(ObjectInstance(0, with_collision([models[0]], config)[0], 1.0), config)
+    assert [hm.orientation.index for hm in built] == [hm.orientation.index for hm in expected]
+    assert all(np.array_equal(a.bottom, b.bottom) and np.array_equal(a.top, b.top) for a, b in zip(built, expected))

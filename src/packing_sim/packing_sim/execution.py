@@ -120,7 +120,7 @@ class PlanExecutor:
             pick_tip + up, pick_tip, [*pick_tip[:2], transfer_z], [*place_tip[:2], transfer_z],
             place_tip + up, place_tip, place_tip + up, [*place_tip[:2], transfer_z],
         ]
-        legs = [tips[:2], tips[2:6], tips[6:]]  # to the grasp; lift, carry and lower; retreat
+        legs = [tips[1:2], tips[2:6], tips[6:]]  # from the pre-grasp to the grasp; lift, carry and lower; retreat
         paths = self._solve_legs(pick_tip + up, legs)
         if isinstance(paths, str):
             report.unreachable = paths

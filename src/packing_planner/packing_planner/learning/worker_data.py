@@ -17,6 +17,7 @@ from typing import Sequence
 import numpy as np
 
 from packing_sim.object_model import ObjectInstance, ObjectModel
+from packing_sim.object_sets import with_collision
 
 from packing_planner.geometry.landing import landing_height_map
 from packing_planner.geometry.object_heightmaps import OrientedHeightmaps, instance_heightmaps
@@ -80,7 +81,7 @@ class LabelledStates:
         self._states: list[tuple[Path, int]] = []
         self._arrays: dict[Path, dict[str, np.ndarray]] = {}
         self._built: dict[int, WorkerSample] = {}
-        self._heightmaps = lru_cache(maxsize=512)(self._object_heightmaps)
+        self.object_heightmaps = lru_cache(maxsize=512)(self._object_heightmaps)  # (name, scale) -> per orientation
         for path in paths:
             self.add(path)
         if paths and not self._states:
@@ -130,14 +131,17 @@ class LabelledStates:
         return transform(sample, symmetry) if symmetry else sample
 
     def _object_heightmaps(self, name: str, scale: float) -> list[OrientedHeightmaps]:
-        return instance_heightmaps(ObjectInstance(0, self._models[name], scale), self.config)
+        model = self._models[name]
+        if self.config.heightmaps.object_geometry == "collision" and not model.collision_path:
+            model = self._models[name] = with_collision([model], self.config)[0]  # cached decomposition
+        return instance_heightmaps(ObjectInstance(0, model, scale), self.config)
 
     def _build(self, index: int) -> WorkerSample:
         path, i = self._states[index]
         a = self._arrays[path]
         box = self.config.box
         box_heightmap = a["box_heightmap"][i].astype(np.float32)
-        by_index = {o.orientation.index: o for o in self._heightmaps(str(a["object_name"][i]), float(a["scale"][i]))}
+        by_index = {o.orientation.index: o for o in self.object_heightmaps(str(a["object_name"][i]), float(a["scale"][i]))}
         tried = np.isfinite(a["score"][i])
         orientations = a["orientation_index"][i][tried].astype(int)
         order = sorted(set(orientations.tolist()))
