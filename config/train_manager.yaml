@@ -17,3 +17,4 @@ validation_episodes: 2      # sp+hm episodes on fixed training-stream validation
 validation_set: hard
 validation_items: 50
 episode_every: 600          # steps between validation episodes
+init: ""                    # a manager to start from ("default": the shipped checkpoint); "": a fresh network

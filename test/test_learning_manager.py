@@ -96,6 +96,21 @@ def tiny_checkpoint(labelled, tmp_path_factory):
     return out / CHECKPOINT_NAME
 
 
+def test_a_manager_run_can_start_from_a_trained_manager(labelled, tiny_checkpoint, tmp_path):
+    models, labels, _ = labelled
+    settings = dict(labels=str(labels), width=4, batch_states=4, log_every=1, validation_cases=1,
+                    validation_episodes=0, learning_rate=0.0)  # no learning: the weights stay the initial ones
+    train_manager(TrainManagerConfig(out=str(tmp_path / "fine"), steps=1, init=str(tiny_checkpoint), **settings),
+                  CONFIG, models, progress=False)
+    start = torch.load(tiny_checkpoint, weights_only=False)["model"]
+    after = torch.load(tmp_path / "fine" / CHECKPOINT_NAME, weights_only=False)["model"]
+    floats = [name for name in start if start[name].is_floating_point() and "running" not in name]
+    assert floats and all(torch.equal(start[name], after[name]) for name in floats)
+    with pytest.raises(ValueError, match="width 4 at factor 4; this run asks for width 8"):
+        train_manager(TrainManagerConfig(out=str(tmp_path / "wide"), steps=1, init=str(tiny_checkpoint),
+                                         **dict(settings, width=8)), CONFIG, models, progress=False)
+
+
 def test_sp_hm_plans_a_case_with_a_trained_checkpoint(labelled, tiny_checkpoint):
     from packing_planner.evaluation.planning import plan_case
     from packing_sim.case_spec import physics_ready

@@ -23,7 +23,7 @@ from packing_planner.learning.manager_inputs import CHANNELS, FIT_CHANNELS, asse
 from packing_planner.learning.manager_net import ManagerNet
 from packing_planner.learning.placement_net import bf16_supported
 from packing_planner.learning.training_io import read_checkpoint
-from packing_planner.policies.methods import CheckpointError
+from packing_planner.policies.methods import SEQUENCES, CheckpointError
 from packing_planner.policies.state import PackingState, top_k_by_bbox
 from packing_planner.settings import PackingConfig
 
@@ -70,6 +70,14 @@ def load_manager(path: Path) -> LoadedManager:
     bf16 = bf16_supported()
     net = net.eval().to(memory_format=torch.channels_last) if bf16 else net.eval()
     return LoadedManager(net, int(train["factor"]), bf16, Path(path), int(saved.get("box_resolution", 200)))
+
+
+def load_initial_manager(init: str) -> LoadedManager:
+    """The manager a training run starts from: "default" is the shipped checkpoint, else a file."""
+    path = SEQUENCES["sp"].checkpoint(None) if init == "default" else init
+    if not path:
+        raise ValueError("a manager to start from 'default': no shipped manager checkpoint; give its file")
+    return load_manager(Path(path))
 
 
 class LearnedSequence:

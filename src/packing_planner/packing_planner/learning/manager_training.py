@@ -32,7 +32,7 @@ from packing_sim.simulator import PackingSimulator
 from packing_planner.evaluation.cases import prepare_case
 from packing_planner.evaluation.episode import PolicyPlacer, case_heightmaps, run_episode
 from packing_planner.learning.distillation import split_states
-from packing_planner.learning.learned_sequence import LearnedSequence, LoadedManager, manager_net
+from packing_planner.learning.learned_sequence import LearnedSequence, LoadedManager, load_initial_manager, manager_net
 from packing_planner.learning.manager_data import LabelledSequenceStates, ManagerSample
 from packing_planner.learning.manager_inputs import CHANNELS
 from packing_planner.learning.manager_net import ManagerNet
@@ -75,6 +75,7 @@ class TrainManagerConfig:
     validation_set: str = "hard"  # difficulty of their objects
     validation_items: int = 50
     episode_every: int = 600  # steps between validation episodes
+    init: str = ""  # a manager to start from ("default": the shipped checkpoint); "": a fresh network
 
 
 def batch_tensors(samples: Sequence[ManagerSample]) -> tuple[torch.Tensor, ...]:
@@ -164,7 +165,7 @@ def train_manager(
     episodes = _ValidationEpisodes.prepare(train, config, models) if train.validation_episodes > 0 else None
     torch.manual_seed(train.seed)
     checkpoint = out / CHECKPOINT_NAME
-    run = TrainingRun.start(manager_net(train.width), train.learning_rate, train.seed, checkpoint, resume)
+    run = TrainingRun.start(_initial_net(train), train.learning_rate, train.seed, checkpoint, resume)
     net, optimizer, rng, bf16, step, rows = run.net, run.optimizer, run.rng, run.bf16, run.step, run.rows
     last_save = time.monotonic()
     start = time.monotonic() - (rows[-1]["seconds"] if rows else 0.0)
@@ -196,6 +197,18 @@ def train_manager(
         ("validation_objective", "validation J (sp+hm)"),
     ])
     return rows[-1] if rows else {}
+
+
+def _initial_net(train: TrainManagerConfig) -> ManagerNet:
+    """A fresh network of the configured width, or the weights of `init` (same width and planes)."""
+    if not train.init:
+        return manager_net(train.width)
+    loaded = load_initial_manager(train.init)
+    width = loaded.net.stem[0].out_channels
+    if (width, loaded.factor) != (train.width, train.factor):
+        raise ValueError(f"init {train.init}: a manager of width {width} at factor {loaded.factor}; this run "
+                         f"asks for width {train.width} at factor {train.factor}")
+    return loaded.net.float().to(memory_format=torch.contiguous_format).train()
 
 
 def _log_row(net: ManagerNet, states: LabelledSequenceStates, validation: list[int],

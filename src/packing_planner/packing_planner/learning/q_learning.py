@@ -48,7 +48,7 @@ from packing_planner.evaluation.episode import PolicyPlacer, case_heightmaps, ru
 from packing_planner.learning.distillation import candidate_scores
 from packing_planner.learning.labelling import SequenceRecorder, WorkerRecorder, write_shard
 from packing_planner.learning.learned_placement import LearnedPlacement, LoadedWorker, load_worker
-from packing_planner.learning.learned_sequence import LearnedSequence, LoadedManager, load_manager
+from packing_planner.learning.learned_sequence import LearnedSequence, LoadedManager, load_initial_manager
 from packing_planner.learning.manager_data import LabelledSequenceStates
 from packing_planner.learning.manager_inputs import CHANNELS as MANAGER_CHANNELS
 from packing_planner.learning.manager_training import VALIDATION_SEED, batch_tensors
@@ -57,7 +57,6 @@ from packing_planner.learning.replay import ReplayBuffer, Transition
 from packing_planner.learning.student_inputs import CHANNELS as WORKER_CHANNELS
 from packing_planner.learning.training_io import gradient_step, half_precision, plot_curve, save_checkpoint, write_log
 from packing_planner.learning.worker_data import SYMMETRIES, LabelledStates
-from packing_planner.policies.methods import SEQUENCES
 from packing_planner.policies.placement import HeightmapMinimization
 from packing_planner.policies.sequence import BoundingBoxSequence
 from packing_planner.settings import PackingConfig
@@ -242,10 +241,7 @@ def _initial_learners(train: TrainQConfig, bf16: bool) -> _Learners:
         net, factor = PlacementUNet(len(WORKER_CHANNELS), train.width), train.factor
     learners = _Learners(QLearner(_fast(net, bf16), candidate_scores, train.learning_rate), factor, train.candidates)
     if train.manager_init:
-        path = SEQUENCES["sp"].checkpoint(None) if train.manager_init == "default" else train.manager_init
-        if not path:
-            raise ValueError("manager_init 'default': no shipped manager checkpoint; give its file")
-        loaded = load_manager(Path(path))
+        loaded = load_initial_manager(train.manager_init)
         learners.manager = QLearner(_fast(loaded.net, bf16), slot_scores, train.learning_rate)
         learners.manager_factor, learners.manager_resolution = loaded.factor, loaded.resolution
     return learners
