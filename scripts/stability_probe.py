@@ -24,6 +24,7 @@ from scipy.spatial import ConvexHull, QhullError
 ROOT = Path(__file__).resolve().parents[1]
 sys.path[:0] = [str(ROOT / "src" / package) for package in ("packing_sim", "packing_planner", "packing_msgs_py")]
 
+from packing_planner.geometry.landing import footprint_corner  # noqa: E402
 from packing_planner.geometry.object_heightmaps import OrientedHeightmaps  # noqa: E402
 from packing_planner.learning.worker_data import LabelledStates, shard_paths  # noqa: E402
 from packing_planner.policies.physics_teachers import UNSTABLE_PENALTY  # noqa: E402
@@ -49,7 +50,8 @@ def candidate_features(box: np.ndarray, hm: OrientedHeightmaps, row: int, col: i
                        pixel_size: float) -> list[float]:
     """The probe's features of one placement (footprint centred at (row, col), box resolution)."""
     rows, cols = hm.bottom.shape
-    window = box[row - rows // 2: row - rows // 2 + rows, col - cols // 2: col - cols // 2 + cols]
+    top, left = footprint_corner(row, col, (rows, cols))
+    window = box[top: top + rows, left: left + cols]
     foot = hm.footprint
     z = float(np.max(window[foot] - hm.bottom[foot]))
     gap = np.where(foot, z + hm.bottom - window, np.inf)
@@ -60,7 +62,7 @@ def candidate_features(box: np.ndarray, hm: OrientedHeightmaps, row: int, col: i
         contacts = np.argwhere(gap <= tolerance) + 0.5
         features += [len(contacts) / foot.sum(), support_margin(contacts, com) * pixel_size]
     under = gap[min(rows - 1, int(com[0])), min(cols - 1, int(com[1]))]
-    around = box[max(0, row - rows // 2 - 5): row + rows, max(0, col - cols // 2 - 5): col + cols]
+    around = box[max(0, top - 5): row + rows, max(0, left - 5): col + cols]
     return features + [float(under) if np.isfinite(under) else 0.1, float(around.max()) - z - hm.height]
 
 
@@ -75,19 +77,19 @@ def main() -> int:
 
     config = load_config(args.config)
     paths = shard_paths(args.labels)[: args.cases or None]
-    states = LabelledStates(paths, config, load_pool(config).models, factor=1, temperature=1.0)
+    states = LabelledStates([], config, load_pool(config).models, factor=1, temperature=1.0)  # its heightmaps only
     features, stable, groups = [], [], []
     for path in paths:
         with np.load(path) as shard:
             for i in range(shard["scale"].size):
+                box = shard["box_heightmap"][i].astype(np.float32)
                 by_index = {hm.orientation.index: hm for hm in
                             states.object_heightmaps(str(shard["object_name"][i]), float(shard["scale"][i]))}
                 tried = np.isfinite(shard["score"][i])
                 candidates = zip(shard["orientation_index"][i][tried], shard["row"][i][tried],
                                  shard["col"][i][tried], shard["score"][i][tried])
                 for rank, (k, row, col, score) in enumerate(candidates):
-                    features.append(candidate_features(shard["box_heightmap"][i].astype(np.float32),
-                                                       by_index[int(k)], int(row), int(col), rank,
+                    features.append(candidate_features(box, by_index[int(k)], int(row), int(col), rank,
                                                        config.box.pixel_size))
                     stable.append(score > -UNSTABLE_PENALTY / 2)
                     groups.append(int(shard["case_seed"]))

@@ -208,7 +208,7 @@ def _initial_net(train: TrainManagerConfig) -> ManagerNet:
     if (width, loaded.factor) != (train.width, train.factor):
         raise ValueError(f"init {train.init}: a manager of width {width} at factor {loaded.factor}; this run "
                          f"asks for width {train.width} at factor {train.factor}")
-    return loaded.net.float().to(memory_format=torch.contiguous_format).train()
+    return loaded.net.train()  # float32 as loaded; TrainingRun.start sets the memory format
 
 
 def _log_row(net: ManagerNet, states: LabelledSequenceStates, validation: list[int],
