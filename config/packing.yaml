@@ -52,6 +52,7 @@ heuristics:
   stable_min_tilt: 0.2      # rad of tilt before the centre of mass leaves the support
   teacher_candidates: 8     # HM-ranked candidates hm-check / hm-settled try in physics
   bestfit_candidates: 10    # objects (largest bounding box first) the bestfit sequence teacher scores
+  bestfit_tolerance: 0.0    # ratios within this fraction of the best tie; the largest mesh volume goes first
 cases:
   items: 50
   scale_min: 0.8

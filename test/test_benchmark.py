@@ -260,8 +260,8 @@ def test_a_deleted_shard_is_the_only_unit_run_again(sharded_run, tiny_models, tm
 def test_other_arguments_never_reuse_shards(sharded_run, tiny_models, tiny_set, tmp_path, submitted):
     config = PackingConfig()
 
-    def key(config=config, models=tiny_models, set_name="all", items=3, seed=7):
-        return ShardStore(tmp_path / "keys", shard_inputs(config, models, set_name, items, seed)).key
+    def key(config=config, models=tiny_models, set_name="all", items=3, seed=7, split="test"):
+        return ShardStore(tmp_path / "keys", shard_inputs(config, models, set_name, items, seed, split)).key
 
     copied = shutil.copytree(tiny_set, tmp_path / "copied-objects")
     box = config.box
@@ -272,10 +272,12 @@ def test_other_arguments_never_reuse_shards(sharded_run, tiny_models, tiny_set, 
         key(set_name="easy"),
         key(items=4),
         key(seed=8),
+        key(split="train"),
         key(models=tiny_models[:1]),
         key(models=load_set(config, "all", copied, progress=False)[1]),
     ]
     assert len(set(keys)) == len(keys)
+    assert "split" not in shard_inputs(config, tiny_models, "all", 3, 7)  # test shards keep their earlier keys
     out = tmp_path / "shards"
     shutil.copytree(sharded_run[0], out)
     tiny_run(tiny_models, out, items=2)
@@ -307,3 +309,12 @@ def test_benchmark_workers_import_the_callers_code_not_an_installed_copy():
     with ProcessPoolExecutor(1, mp_context=context) as pool:
         worker_file = pool.submit(eval, "__import__('packing_sim').__file__").result(timeout=120)
     assert worker_file == packing_sim.__file__
+
+
+def test_a_run_on_the_training_stream_says_so_and_an_unknown_split_is_refused(tiny_models, sharded_run):
+    result = tiny_run(tiny_models, None, split="train", methods=["bbox-hm"], baseline=None)
+    assert result["config"]["split"] == "train"
+    first = json.loads(sharded_run[1])
+    assert first["config"]["split"] == "test"
+    with pytest.raises(ValueError, match="unknown split"):
+        tiny_run(tiny_models, None, split="validation", methods=["bbox-hm"], baseline=None)

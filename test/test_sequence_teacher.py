@@ -8,7 +8,7 @@ from packing_sim.object_views import square_principal_views
 
 from packing_planner.geometry.object_heightmaps import instance_heightmaps
 from packing_planner.learning.manager_inputs import CHANNELS, FIT_CLIP, candidate_planes, fit_map
-from packing_planner.policies.sequence_teachers import BestFitSequence, added_volume
+from packing_planner.policies.sequence_teachers import TIE_BONUS, BestFitSequence, added_volume, tied_scores
 from packing_planner.policies.state import PackingState
 from packing_planner.settings import HeuristicConfig, PackingConfig
 
@@ -71,6 +71,23 @@ def test_only_the_largest_candidates_are_scored_and_the_rest_follow_in_bbox_orde
     ranked = teacher.rank(PackingState(np.zeros(CONFIG.box.shape, np.float32), tuple(objects), 0.0))
     assert sorted(teacher.scores) == [2, 3]  # bestfit_candidates = 2: the two largest
     assert [obj.instance_id for obj in ranked[2:]] == [1, 0]
+
+
+def test_ratios_within_the_tolerance_tie_and_the_largest_volume_goes_first():
+    ratios = {0: 1.00, 1: 1.08, 2: 1.30, 3: float("inf")}
+    volumes = {0: 0.001, 1: 0.004, 2: 0.010, 3: 0.020}
+    assert tied_scores(ratios, volumes, 0.0) == {key: -ratio for key, ratio in ratios.items()}
+    scores = tied_scores(ratios, volumes, 0.1)  # 1.08 is within 10 % of 1.00: tied, and the larger one
+    assert sorted(scores, key=lambda key: -scores[key]) == [1, 0, 2, 3]
+    assert scores[1] == pytest.approx(-1.1 + TIE_BONUS) and scores[0] == pytest.approx(-1.1 + TIE_BONUS / 4)
+    assert scores[2] == -1.30 and scores[3] == -float("inf")
+    no_room = {0: float("inf"), 1: float("inf")}
+    assert tied_scores(no_room, {0: 1.0, 1: 2.0}, 0.1) == {0: -float("inf"), 1: -float("inf")}
+
+
+def test_a_negative_tolerance_is_refused():
+    with pytest.raises(ValueError, match="bestfit_tolerance"):
+        BestFitSequence(PackingConfig(heuristics=HeuristicConfig(bestfit_tolerance=-0.1)))
 
 
 def test_the_fit_map_reads_one_for_a_cuboid_on_the_floor_and_more_over_a_hole(model_factory):

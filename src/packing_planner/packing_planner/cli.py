@@ -180,6 +180,7 @@ def cmd_benchmark(args: argparse.Namespace) -> int:
         config, models, args.set, args.cases, args.items, methods, args.seed, workers=args.workers,
         baseline=args.baseline, out=args.out, worker_checkpoint=args.worker_checkpoint,
         manager_checkpoint=args.manager_checkpoint, backend=args.backend, ray_address=args.ray_address,
+        split=args.split,
     )
     print(format_table(result["methods"]))
     if args.baseline:
@@ -418,6 +419,8 @@ def build_parser() -> argparse.ArgumentParser:
     p.add_argument("--items", type=int, default=50)
     p.add_argument("--methods", default=DEFAULT_METHODS)
     p.add_argument("--seed", type=int, default=0)
+    p.add_argument("--split", default="test", choices=("test", "train"),
+                   help="case stream: the test cases, or training cases to choose a teacher or setting on")
     p.add_argument("--baseline", metavar="METHOD",
                    help="one of --methods: also report every other method's paired per-case difference from it")
     p.add_argument("--out", metavar="DIR",

@@ -63,6 +63,7 @@ class HeuristicConfig:
     stable_min_tilt: float = 0.2  # rad the object must tilt before its centre of mass leaves the support
     teacher_candidates: int = 8  # HM-ranked candidates the physics teachers try in the simulator
     bestfit_candidates: int = 10  # objects (largest bounding box first) the bestfit sequence teacher scores
+    bestfit_tolerance: float = 0.0  # bestfit: ratios within this fraction of the best tie; the largest volume wins
 
 
 @dataclass(frozen=True)

@@ -143,8 +143,12 @@ def run_benchmark(
     manager_checkpoint: str | Path | None = None,
     backend: str = "local",
     ray_address: str | None = None,
+    split: str = "test",
 ) -> dict[str, Any]:
     """Run every method on `cases` test cases drawn from `models`; returns the JSON-ready result.
+
+    `split`: "test" (the benchmark's cases) or "train" (the training stream's:
+    for choosing a teacher or a setting without looking at the test cases).
 
     `backend`: "local" (`workers` processes) or "ray" (a Ray cluster at `ray_address`,
     $RAY_ADDRESS or a local instance; see ray_backend.py).
@@ -163,14 +167,14 @@ def run_benchmark(
     worker_checkpoint = next((w for _, w in learned.values() if w is not None), worker_checkpoint)
     versions = {method: "-".join(file_digest(c)[:12] for c in checkpoints if c is not None)
                 for method, checkpoints in learned.items() if any(c is not None for c in checkpoints)}
-    inputs = shard_inputs(config, models, set_name, items, seed)
+    inputs = shard_inputs(config, models, set_name, items, seed, split)
     store = ShardStore(out, inputs, versions) if out is not None else None
     units = [Unit(case, seed + case, method) for case in range(cases) for method in methods]
     rows = {unit: store.load(unit.case, unit.method) for unit in units} if store else {}
     rows = {unit: row for unit, row in rows.items() if row is not None}
     pending = [unit for unit in units if unit not in rows]
     prepared = {
-        case: prepare_case(config, models, items, seed + case, workers=workers, progress=progress)
+        case: prepare_case(config, models, items, seed + case, split=split, workers=workers, progress=progress)
         for case in sorted({unit.case for unit in pending})
     }
     with tqdm(total=len(units), initial=len(rows), desc="benchmark units (case x method)", unit="unit",
@@ -192,6 +196,7 @@ def run_benchmark(
             "cases": cases,
             "items": items,
             "seed": seed,
+            "split": split,
             "workers": workers,
             "baseline": baseline,
             "out": str(out) if out is not None else None,

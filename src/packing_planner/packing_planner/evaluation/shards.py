@@ -4,7 +4,8 @@ Shards live in OUT/<key>/case<index>-<method>.json. The key hashes everything
 that decides a unit's result besides its case index and method: the packing
 config (resolution included), the set's models (name, source file and the
 content key of the canonical mesh, so another objects folder or mesh scale
-gives another key), set name, items per case and base seed. Runs with other
+gives another key), set name, items per case, base seed and the case stream
+(only when it is the training one: test shards keep their keys). Runs with other
 arguments therefore never read each other's shards; the number of cases and
 workers are not in the key, so a run with more cases reuses the finished ones.
 OUT/<key>/key.json records the hashed inputs. A learned method's shards carry
@@ -27,10 +28,10 @@ SHARD_FORMAT = 1  # bump when a unit's row changes its fields or their meaning
 
 
 def shard_inputs(
-    config: PackingConfig, models: Sequence[ObjectModel], set_name: str, items: int, seed: int
+    config: PackingConfig, models: Sequence[ObjectModel], set_name: str, items: int, seed: int, split: str = "test"
 ) -> dict[str, Any]:
     """The JSON-ready inputs that decide every unit's result (hashed into the shard key)."""
-    return {
+    inputs = {
         "format": SHARD_FORMAT,
         "packing": config_to_dict(config),
         "set": set_name,
@@ -41,6 +42,9 @@ def shard_inputs(
             for model in models
         ],
     }
+    if split != "test":
+        inputs["split"] = split
+    return inputs
 
 
 class ShardStore:

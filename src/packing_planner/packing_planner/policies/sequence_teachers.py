@@ -4,7 +4,11 @@
 largest bounding-box volume, pack first the one whose best HM placement adds
 the least volume under the box heightmap per unit of its own (mesh) volume:
 an object that fills a hole scores near 1, one that leaves voids under or
-beside it more. The others follow in bounding-box order. It costs one HM
+beside it more. With `heuristics.bestfit_tolerance` t > 0, every ratio within
+a fraction t of the best one counts as the best, and of those the object with
+the largest mesh volume goes first (so near-ties go to the object that fills
+more of the box, not to the smallest one that fits a hole as well). The others
+follow in bounding-box order. It costs one HM
 search per scored object, and needs nothing but the heightmaps (no physics),
 so a network can learn it from cheap labels. `scores` keeps the last ranking's
 teacher scores (minus the ratio, higher is better) for the labeller.
@@ -31,6 +35,27 @@ def added_volume(box_heightmap: np.ndarray, choice: PlacementChoice, pixel_size:
     return float(np.sum(after, dtype=np.float64) - np.sum(box_heightmap, dtype=np.float64)) * pixel_size**2
 
 
+TIE_BONUS = 1e-3  # score added, in proportion to mesh volume, to the ratios tied with the best
+
+
+def tied_scores(ratios: dict[int, float], volumes: dict[int, float], tolerance: float) -> dict[int, float]:
+    """Teacher scores (higher first): minus the ratio, every ratio within `tolerance` of the best tied at the best.
+
+    Tied objects are ordered by mesh volume through a bonus under TIE_BONUS,
+    which keeps them above every object outside the tie.
+    """
+    best = min(ratios.values(), default=math.inf)
+    if tolerance <= 0 or not math.isfinite(best):
+        return {key: -ratio for key, ratio in ratios.items()}
+    threshold = best * (1.0 + tolerance)
+    tied = [key for key, ratio in ratios.items() if ratio <= threshold]
+    largest = max(volumes[key] for key in tied)
+    scores = {key: -ratio for key, ratio in ratios.items()}
+    for key in tied:
+        scores[key] = -threshold + TIE_BONUS * volumes[key] / max(largest, 1e-12)
+    return scores
+
+
 class BestFitSequence:
     """Best fit by volume ratio over the top candidates by bounding-box volume (teacher `bestfit`)."""
 
@@ -41,6 +66,10 @@ class BestFitSequence:
             raise ValueError(
                 f"heuristics.bestfit_candidates must be at least 1, got {config.heuristics.bestfit_candidates}"
             )
+        if not 0.0 <= config.heuristics.bestfit_tolerance < math.inf:
+            raise ValueError(
+                f"heuristics.bestfit_tolerance must be a fraction >= 0, got {config.heuristics.bestfit_tolerance}"
+            )
         self._config = config
         self._placement = HeightmapMinimization(config.box, config.heuristics)
         self._heightmaps: dict[int, list[OrientedHeightmaps]] = {}
@@ -49,7 +78,9 @@ class BestFitSequence:
     def rank(self, state: PackingState) -> list[ObjectInstance]:
         ordered = top_k_by_bbox(state.remaining, None)
         scored = ordered[: self._config.heuristics.bestfit_candidates]
-        self.scores = {obj.instance_id: -self.fit_ratio(state.box_heightmap, obj) for obj in scored}
+        ratios = {obj.instance_id: self.fit_ratio(state.box_heightmap, obj) for obj in scored}
+        self.scores = tied_scores(ratios, {obj.instance_id: obj.volume for obj in scored},
+                                  self._config.heuristics.bestfit_tolerance)
         best = sorted(scored, key=lambda obj: -self.scores[obj.instance_id])  # stable: ties keep bbox order
         return best + ordered[len(scored):]
 
