@@ -318,3 +318,20 @@ def test_a_run_on_the_training_stream_says_so_and_an_unknown_split_is_refused(ti
     assert first["config"]["split"] == "test"
     with pytest.raises(ValueError, match="unknown split"):
         tiny_run(tiny_models, None, split="validation", methods=["bbox-hm"], baseline=None)
+
+
+def test_rows_name_their_machine_and_rows_from_two_machines_are_flagged(sharded_run, tiny_models, tmp_path, caplog):
+    from packing_planner.evaluation.machine import machine_signature
+
+    first = json.loads(sharded_run[1])
+    assert first["config"]["machines"] == [machine_signature()]
+    assert all(case["machine"] == machine_signature() for case in first["methods"]["bbox-hm"]["cases"])
+    out = tmp_path / "shards"
+    shutil.copytree(sharded_run[0], out)
+    shard = next(out.glob("*/case0000-random.json"))
+    row = json.loads(shard.read_text())
+    shard.write_text(json.dumps({**row, "machine": "another CPU"}))
+    with caplog.at_level("WARNING"):
+        result = tiny_run(tiny_models, out)
+    assert result["config"]["machines"] == sorted(["another CPU", machine_signature()])
+    assert "2 machines" in caplog.text

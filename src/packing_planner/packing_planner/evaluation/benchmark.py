@@ -14,6 +14,7 @@ baseline, of the paired per-case differences from it.
 """
 from __future__ import annotations
 
+import logging
 import multiprocessing
 import time
 from collections import Counter
@@ -32,10 +33,13 @@ from packing_sim.simulator import PackingSimulator
 
 from packing_planner.evaluation.cases import prepare_case
 from packing_planner.evaluation.episode import PolicyPlacer, case_heightmaps, run_episode
+from packing_planner.evaluation.machine import machine_signature
 from packing_planner.evaluation.shards import ShardStore, shard_inputs
 from packing_planner.evaluation.statistics import paired_differences, summarize
 from packing_planner.policies.methods import PLACEMENTS, SEQUENCES, make_method, method_factories, method_parts
 from packing_sim.mesh_cache import file_digest
+
+LOG = logging.getLogger(__name__)
 
 WORKER_START_METHOD = "spawn"  # see the module docstring
 BACKENDS = ("local", "ray")  # where units run: local worker processes, or a Ray cluster (ray_backend.py)
@@ -98,6 +102,7 @@ def _run_unit(unit: Unit, case: list[ObjectInstance], set_name: str, store: Shar
         "skipped": len(plan.skipped),
         "episode_s": time.perf_counter() - start,
         "heightmap_s": heightmap_time,
+        "machine": machine_signature(),
     }
     if store is not None:
         store.save(unit.case, unit.method, row)
@@ -188,6 +193,10 @@ def run_benchmark(
         elif pending:
             rows.update(_run_units(pending, prepared, config, set_name, store, workers, bar, *checkpoints))
     ordered = [rows[unit] for unit in units]
+    machines = sorted({row.get("machine", "unrecorded") for row in ordered})
+    if len(machines) > 1:
+        LOG.warning("these rows come from %d machines (%s): episodes can round differently on another CPU, "
+                    "so paired differences across them include that", len(machines), "; ".join(machines))
     return {
         "methods": summarize(ordered, methods),
         "paired": paired_differences(ordered, methods, baseline) if baseline is not None else {},
@@ -201,6 +210,7 @@ def run_benchmark(
             "baseline": baseline,
             "out": str(out) if out is not None else None,
             "shard_key": store.key if store else None,
+            "machines": machines,
             "pool_size": len(models),
             "packing": config_to_dict(config),
         },
