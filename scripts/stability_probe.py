@@ -26,7 +26,8 @@ sys.path[:0] = [str(ROOT / "src" / package) for package in ("packing_sim", "pack
 
 from packing_planner.geometry.landing import footprint_corner  # noqa: E402
 from packing_planner.geometry.object_heightmaps import OrientedHeightmaps  # noqa: E402
-from packing_planner.learning.worker_data import LabelledStates, shard_paths  # noqa: E402
+from packing_planner.learning.label_shards import shard_paths  # noqa: E402
+from packing_planner.learning.worker_data import LabelledStates  # noqa: E402
 from packing_planner.policies.physics_teachers import UNSTABLE_PENALTY  # noqa: E402
 from packing_planner.settings import load_config  # noqa: E402
 from packing_sim.object_sets import load_pool  # noqa: E402

@@ -9,7 +9,7 @@ from packing_planner.learning.labelling import run_labelling  # noqa: E402
 from packing_planner.learning.manager_data import LabelledSequenceStates, teacher_target  # noqa: E402
 from packing_planner.learning.manager_net import ManagerNet  # noqa: E402
 from packing_planner.learning.manager_training import CHECKPOINT_NAME, TrainManagerConfig, train_manager  # noqa: E402
-from packing_planner.learning.worker_data import shard_paths  # noqa: E402
+from packing_planner.learning.label_shards import shard_paths  # noqa: E402
 from packing_planner.settings import HeuristicConfig, PackingConfig  # noqa: E402
 
 CONFIG = PackingConfig(heuristics=HeuristicConfig(bestfit_candidates=3), top_k=4)

@@ -8,7 +8,8 @@ torch = pytest.importorskip("torch")
 from packing_planner.learning.distillation import CHECKPOINT_NAME, TrainWorkerConfig, train_worker  # noqa: E402
 from packing_planner.learning.labelling import run_labelling  # noqa: E402
 from packing_planner.learning.placement_net import PlacementUNet  # noqa: E402
-from packing_planner.learning.worker_data import LabelledStates, WorkerSample, shard_paths, transform  # noqa: E402
+from packing_planner.learning.label_shards import shard_paths  # noqa: E402
+from packing_planner.learning.worker_data import LabelledStates, WorkerSample, transform  # noqa: E402
 from packing_planner.settings import HeuristicConfig, PackingConfig  # noqa: E402
 
 CONFIG = PackingConfig(heuristics=HeuristicConfig(teacher_candidates=4))

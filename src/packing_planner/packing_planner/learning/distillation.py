@@ -30,7 +30,8 @@ from packing_sim.object_model import ObjectModel
 from packing_planner.learning.placement_net import PlacementUNet
 from packing_planner.learning.student_inputs import CHANNELS
 from packing_planner.learning.training_io import TrainingRun, gradient_step, plot_curve, save_checkpoint, write_log
-from packing_planner.learning.worker_data import SYMMETRIES, LabelledStates, WorkerSample, shard_paths
+from packing_planner.learning.label_shards import shard_paths
+from packing_planner.learning.worker_data import SYMMETRIES, LabelledStates, WorkerSample
 from packing_planner.settings import PackingConfig
 
 CHECKPOINT_NAME = "checkpoint.pt"

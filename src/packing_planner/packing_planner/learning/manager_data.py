@@ -20,7 +20,7 @@ from packing_sim.object_model import ObjectInstance, ObjectModel
 from packing_sim.object_views import square_principal_views
 
 from packing_planner.learning.manager_inputs import CHANNELS, assemble, state_planes, view_planes
-from packing_planner.learning.worker_data import LabelDataError
+from packing_planner.learning.label_shards import LabelDataError, ShardStates
 from packing_planner.settings import PackingConfig
 
 
@@ -51,65 +51,27 @@ def teacher_target(scores: np.ndarray, temperature: float) -> np.ndarray:
     return target
 
 
-class LabelledSequenceStates:
+class LabelledSequenceStates(ShardStates):
     """Every labelled manager state of some shards, as ManagerSamples built on first use."""
+
+    TAKEN = "chosen"
+    KIND = "manager states"
 
     def __init__(self, paths: Sequence[Path], config: PackingConfig, models: Sequence[ObjectModel], factor: int,
                  temperature: float) -> None:
-        self.config, self.factor, self.temperature = config, factor, temperature
-        self._models = {model.name: model for model in models}
-        self._states: list[tuple[int, int]] = []
-        self._arrays: list[dict[str, np.ndarray]] = []
-        self._built: dict[int, ManagerSample] = {}
         self._views: dict[tuple[str, float], tuple[np.ndarray, np.ndarray]] = {}
-        for path in paths:
-            self.add(path)
-        if paths and not self._states:
-            raise LabelDataError(f"the label shards ({len(paths)}) hold no manager states")
+        super().__init__(paths, config, models, factor, temperature)
 
-    def add(self, path: Path) -> list[int]:
-        """The states of one more shard; their indices."""
-        with np.load(path) as data:
-            arrays = {key: data[key] for key in data.files}
+    def _count(self, path: Path, arrays: dict[str, np.ndarray]) -> int:
         if "chosen" not in arrays:
             if arrays["reward"].shape[0] == 0:
-                return []
+                return 0
             raise LabelDataError(f"{path} holds worker labels, not manager labels (label with a sequence teacher)")
-        unknown = sorted(set(arrays["object_name"][arrays["object_name"] != ""]) - set(self._models))
-        if unknown:
-            raise LabelDataError(f"{path} names objects the pool does not have: {', '.join(unknown[:5])}")
-        self._arrays.append(arrays)
-        first = len(self._states)
-        self._states += [(len(self._arrays) - 1, i) for i in range(arrays["chosen"].size)]
-        return list(range(first, len(self._states)))
-
-    def forget(self, indices: Sequence[int]) -> None:
-        """Drop the built planes of these states (they are rebuilt if sampled again)."""
-        for index in indices:
-            self._built.pop(index, None)
-
-    def taken(self, index: int) -> int:
-        """The slot packed in state `index`."""
-        shard, i = self._states[index]
-        return int(self._arrays[shard]["chosen"][i])
-
-    def reward(self, index: int) -> float:
-        """The step's dJ."""
-        shard, i = self._states[index]
-        return float(self._arrays[shard]["reward"][i][3])
-
-    def __len__(self) -> int:
-        return len(self._states)
-
-    def case_seed(self, index: int) -> int:
-        shard, _ = self._states[index]
-        return int(self._arrays[shard]["case_seed"])
+        return int(arrays["chosen"].size)
 
     def sample(self, index: int) -> ManagerSample:
         """State `index` (planes as float32)."""
-        if index not in self._built:
-            self._built[index] = self._build(index)
-        built = self._built[index]
+        built = self.built(index)
         return ManagerSample(built.planes.astype(np.float32), built.rank, built.valid, built.target, built.case_seed)
 
     def _object(self, name: str, scale: float) -> tuple[np.ndarray, np.ndarray]:
@@ -122,8 +84,7 @@ class LabelledSequenceStates:
         return self._views[key]
 
     def _build(self, index: int) -> ManagerSample:
-        shard, i = self._states[index]
-        a = self._arrays[shard]
+        a, i = self._row(index)
         box = self.config.box
         box_heightmap = a["box_heightmap"][i].astype(np.float32)
         names, scales = a["object_name"][i], a["scale"][i]

@@ -44,7 +44,7 @@ from packing_planner.learning.training_io import (
     save_checkpoint,
     write_log,
 )
-from packing_planner.learning.worker_data import shard_paths
+from packing_planner.learning.label_shards import shard_paths
 from packing_planner.policies.placement import HeightmapMinimization
 from packing_planner.settings import PackingConfig
 

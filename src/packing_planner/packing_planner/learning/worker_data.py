@@ -21,15 +21,12 @@ from packing_sim.object_sets import with_collision
 
 from packing_planner.geometry.landing import landing_height_map
 from packing_planner.geometry.object_heightmaps import OrientedHeightmaps, instance_heightmaps
+from packing_planner.learning.label_shards import LabelDataError, ShardStates
 from packing_planner.learning.student_inputs import orientation_planes, working_shape
 from packing_planner.policies.physics_teachers import UNSTABLE_PENALTY
 from packing_planner.settings import PackingConfig
 
 SYMMETRIES = 8  # k in 0..7: rotate k % 4 quarter turns, then mirror the columns when k >= 4
-
-
-class LabelDataError(ValueError):
-    """Label shards are missing, empty or name objects the pool does not have."""
 
 
 @dataclass(frozen=True)
@@ -60,72 +57,22 @@ def transform(sample: WorkerSample, symmetry: int) -> WorkerSample:
                         sample.case_seed, sample.stable)
 
 
-def shard_paths(labels: str | Path) -> list[Path]:
-    """The case shards of a label folder (OUT/<key>) or of every key folder under it, sorted."""
-    folder = Path(labels)
-    paths = sorted(folder.glob("case*.npz")) or sorted(folder.glob("*/case*.npz"))
-    if not paths:
-        raise LabelDataError(f"no label shards (case*.npz) in {folder} or its subfolders; run `packing label` first")
-    return paths
-
-
-class LabelledStates:
-    """Every labelled state of some shards, as WorkerSamples built on first use."""
+class LabelledStates(ShardStates):
+    """Every labelled placement state of some shards, as WorkerSamples built on first use."""
 
     def __init__(
         self, paths: Sequence[Path], config: PackingConfig, models: Sequence[ObjectModel], factor: int,
         temperature: float,
     ) -> None:
-        self.config, self.factor, self.temperature = config, factor, temperature
-        self._models = {model.name: model for model in models}
-        self._states: list[tuple[Path, int]] = []
-        self._arrays: dict[Path, dict[str, np.ndarray]] = {}
-        self._built: dict[int, WorkerSample] = {}
         self.object_heightmaps = lru_cache(maxsize=512)(self._object_heightmaps)  # (name, scale) -> per orientation
-        for path in paths:
-            self.add(path)
-        if paths and not self._states:
-            raise LabelDataError(f"the label shards ({len(paths)}) hold no states")
+        super().__init__(paths, config, models, factor, temperature)
 
-    def add(self, path: Path) -> list[int]:
-        """The states of one more shard; their indices."""
-        with np.load(path) as data:
-            arrays = {key: data[key] for key in data.files}
-        unknown = sorted(set(arrays["object_name"]) - set(self._models))
-        if unknown:
-            raise LabelDataError(f"{path} names objects the pool does not have: {', '.join(unknown[:5])}")
-        self._arrays[path] = arrays
-        first = len(self._states)
-        self._states += [(path, i) for i in range(arrays["scale"].size)]
-        return list(range(first, len(self._states)))
-
-    def forget(self, indices: Sequence[int]) -> None:
-        """Drop the built planes of these states (they are rebuilt if sampled again)."""
-        for index in indices:
-            self._built.pop(index, None)
-
-    def taken(self, index: int) -> int:
-        """The candidate placed in state `index` (a rollout's action), by its position among the candidates."""
-        path, i = self._states[index]
-        return int(self._arrays[path]["taken"][i])
-
-    def reward(self, index: int) -> float:
-        """The step's dJ."""
-        path, i = self._states[index]
-        return float(self._arrays[path]["reward"][i][3])
-
-    def __len__(self) -> int:
-        return len(self._states)
-
-    def case_seed(self, index: int) -> int:
-        path, _ = self._states[index]
-        return int(self._arrays[path]["case_seed"])
+    def _count(self, path: Path, arrays: dict[str, np.ndarray]) -> int:
+        return int(arrays["scale"].size)
 
     def sample(self, index: int, symmetry: int = 0) -> WorkerSample:
         """State `index` under `symmetry` (planes as float32)."""
-        if index not in self._built:
-            self._built[index] = self._build(index)
-        built = self._built[index]
+        built = self.built(index)
         sample = WorkerSample(built.planes.astype(np.float32), built.plane, built.cell, built.target,
                               built.case_seed, built.stable)
         return transform(sample, symmetry) if symmetry else sample
@@ -137,8 +84,7 @@ class LabelledStates:
         return instance_heightmaps(ObjectInstance(0, model, scale), self.config)
 
     def _build(self, index: int) -> WorkerSample:
-        path, i = self._states[index]
-        a = self._arrays[path]
+        a, i = self._row(index)
         box = self.config.box
         box_heightmap = a["box_heightmap"][i].astype(np.float32)
         by_index = {o.orientation.index: o for o in self.object_heightmaps(str(a["object_name"][i]), float(a["scale"][i]))}
@@ -147,7 +93,7 @@ class LabelledStates:
         order = sorted(set(orientations.tolist()))
         missing = [k for k in order if k not in by_index]
         if missing:
-            raise LabelDataError(f"{path} state {i}: orientations {missing} are not in the object's set (config differs)")
+            raise LabelDataError(f"{self.where(index)}: orientations {missing} are not in the object's set (config differs)")
         planes = np.stack([
             orientation_planes(box_heightmap, by_index[k], landing_height_map(box_heightmap, by_index[k].levels),
                                box, self.factor)

@@ -35,14 +35,15 @@ def added_volume(box_heightmap: np.ndarray, choice: PlacementChoice, pixel_size:
     return float(np.sum(after, dtype=np.float64) - np.sum(box_heightmap, dtype=np.float64)) * pixel_size**2
 
 
-TIE_BONUS = 1e-3  # score added, in proportion to mesh volume, to the ratios tied with the best
+TIE_BONUS = 0.1  # score added to the tied ratios, in proportion to mesh volume (two manager temperatures)
 
 
 def tied_scores(ratios: dict[int, float], volumes: dict[int, float], tolerance: float) -> dict[int, float]:
     """Teacher scores (higher first): minus the ratio, every ratio within `tolerance` of the best tied at the best.
 
-    Tied objects are ordered by mesh volume through a bonus under TIE_BONUS,
-    which keeps them above every object outside the tie.
+    Tied objects are ordered by mesh volume through a bonus of up to TIE_BONUS,
+    which keeps them above every object outside the tie and, being larger than
+    the manager's softmax temperature, shows the order in its soft targets too.
     """
     best = min(ratios.values(), default=math.inf)
     if tolerance <= 0 or not math.isfinite(best):
