@@ -85,6 +85,23 @@ def test_ratios_within_the_tolerance_tie_and_the_largest_volume_goes_first():
     assert tied_scores(no_room, {0: 1.0, 1: 2.0}, 0.1) == {0: -float("inf"), 1: -float("inf")}
 
 
+def test_rescoring_labels_applies_the_tolerance_to_the_stored_ratios():
+    import importlib.util
+    from conftest import ROOT
+
+    spec = importlib.util.spec_from_file_location("rescore", ROOT / "scripts" / "rescore_sequence_labels.py")
+    rescore = importlib.util.module_from_spec(spec)
+    spec.loader.exec_module(rescore)
+    arrays = {
+        "score": np.array([[-1.00, -1.08, -1.30, -np.inf]], np.float32),  # the last slot was not scored
+        "object_name": np.array([["a", "b", "a", ""]]),
+        "scale": np.array([[1.0, 1.0, 2.0, 1.0]]),
+    }
+    scores = rescore.rescored(arrays, {"a": 0.001, "b": 0.002}, 0.1)
+    assert np.argmax(scores[0]) == 1  # b ties with a within 10 % and has twice the volume
+    assert scores[0, 2] == pytest.approx(-1.30) and scores[0, 3] == -np.inf
+
+
 def test_a_negative_tolerance_is_refused():
     with pytest.raises(ValueError, match="bestfit_tolerance"):
         BestFitSequence(PackingConfig(heuristics=HeuristicConfig(bestfit_tolerance=-0.1)))

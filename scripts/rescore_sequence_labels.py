@@ -1,0 +1,77 @@
+"""Give bestfit labels another tolerance: the same states, the tolerant teacher's scores (README, the learned manager).
+
+A `bestfit` label stores, per state, minus the fit ratio of every slot the
+teacher scored. The tolerant teacher (`heuristics.bestfit_tolerance`) ranks
+the same ratios with near-ties broken by mesh volume, so its scores at those
+states follow exactly from the stored ratios and the objects' volumes; only
+which states were visited comes from the teacher the labels were made with
+(as in DAgger, the states of one policy labelled by another):
+
+    .venv/bin/python scripts/rescore_sequence_labels.py out/manager_labels20 out/manager_labels20_tol10 \
+        --tolerance 0.1
+
+Every case*.npz under SOURCE (one key folder or their parent) is written
+under TARGET with the same relative path; other arrays are unchanged.
+"""
+from __future__ import annotations
+
+import argparse
+import sys
+from pathlib import Path
+
+import numpy as np
+
+ROOT = Path(__file__).resolve().parents[1]
+sys.path[:0] = [str(ROOT / "src" / package) for package in ("packing_sim", "packing_planner", "packing_msgs_py")]
+
+from packing_planner.learning.label_shards import shard_paths  # noqa: E402
+from packing_planner.policies.sequence_teachers import tied_scores  # noqa: E402
+from packing_planner.settings import load_config  # noqa: E402
+from packing_sim.object_sets import load_pool  # noqa: E402
+
+
+def rescored(arrays: dict[str, np.ndarray], volumes: dict[str, float], tolerance: float) -> np.ndarray:
+    """The score array of one shard under `tolerance` (slots the teacher did not score stay -inf)."""
+    scores = arrays["score"].astype(np.float64).copy()
+    for i, (names, scales, row) in enumerate(zip(arrays["object_name"], arrays["scale"], arrays["score"])):
+        scored = [slot for slot in range(row.size) if names[slot] != "" and row[slot] > -np.inf]
+        ratios = {slot: -float(row[slot]) for slot in scored}
+        slot_volumes = {slot: volumes[str(names[slot])] * float(scales[slot]) ** 3 for slot in scored}
+        for slot, score in tied_scores(ratios, slot_volumes, tolerance).items():
+            scores[i, slot] = score
+    return scores.astype(arrays["score"].dtype)
+
+
+def main() -> int:
+    parser = argparse.ArgumentParser(description=__doc__.splitlines()[0])
+    parser.add_argument("source", help="bestfit label folder (OUT/<key>) or its parent")
+    parser.add_argument("target", help="folder for the rescored shards")
+    parser.add_argument("--tolerance", type=float, required=True, help="heuristics.bestfit_tolerance to apply")
+    parser.add_argument("--config", help="packing YAML the labels were made with (default: built-in)")
+    args = parser.parse_args()
+    if not args.tolerance >= 0:
+        parser.error(f"--tolerance must be >= 0, got {args.tolerance}")
+    pool = load_pool(load_config(args.config), progress=False)
+    volumes = {model.name: model.volume for model in pool.models}
+    source = Path(args.source)
+    paths = shard_paths(source)
+    changed = states = 0
+    for path in paths:
+        with np.load(path) as data:
+            arrays = {key: data[key] for key in data.files}
+        if "chosen" not in arrays:
+            parser.error(f"{path} holds worker labels, not bestfit labels")
+        before = arrays["score"]
+        arrays["score"] = after = rescored(arrays, volumes, args.tolerance)
+        scored = np.isfinite(after).any(axis=1)
+        changed += int(np.sum((np.argmax(before, axis=1) != np.argmax(after, axis=1)) & scored))
+        states += int(scored.sum())
+        out = Path(args.target) / path.relative_to(source)
+        out.parent.mkdir(parents=True, exist_ok=True)
+        np.savez_compressed(out, **arrays)
+    print(f"{len(paths)} shards, {states} scored states: the best slot changed in {changed}")
+    return 0
+
+
+if __name__ == "__main__":
+    sys.exit(main())
