@@ -61,7 +61,8 @@ def send(session, goal, cancel_after: int = 0, timeout: float = 300.0):
         outcome["handle"].get_result_async().add_done_callback(lambda f: (outcome.update(result=f.result()),
                                                                           done.set()))
 
-    client.send_goal_async(goal, feedback_callback=on_feedback).add_done_callback(accepted)
+    session.in_spin_thread(lambda: client.send_goal_async(goal, feedback_callback=on_feedback)
+                           .add_done_callback(accepted))
     assert done.wait(timeout), "no result"
     client.destroy()
     return feedback, outcome["result"]

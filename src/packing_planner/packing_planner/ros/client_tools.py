@@ -68,6 +68,16 @@ class ClientSession:
         except ExternalShutdownException:
             pass
 
+    def in_spin_thread(self, function: Callable[[], Any]) -> Any:
+        """Run `function` in the executor's thread (an rclpy task, its Future returned).
+
+        rclpy 7's ActionClient.send_goal_async, called from another thread while
+        the executor spins, can lose a goal response that arrives before it has
+        recorded the request, and the goal then never completes (ros2/rclpy#1123);
+        sent from the spinning thread, no response can overtake it.
+        """
+        return self.executor.create_task(function)
+
     def client(self, service_type: Any, service_name: str) -> Any:
         """The session's client of a service (created once, so discovery happens once)."""
         if service_name not in self._clients:
@@ -221,9 +231,12 @@ def send_goal(spec: CaseSpec, method: str, time_budget: float, timeout: float, o
             outcome["handle"] = handle
             handle.get_result_async().add_done_callback(result_ready)
 
-        client.send_goal_async(goal, feedback_callback=feedback).add_done_callback(accepted)
+        sending = session.in_spin_thread(
+            lambda: client.send_goal_async(goal, feedback_callback=feedback).add_done_callback(accepted))
         if not done.wait(timeout):
-            raise RosCliError(f"action {name} gave no result within {timeout:g} s")
+            failure = sending.exception() if sending.done() else None
+            raise RosCliError(f"action {name} gave no result within {timeout:g} s"
+                              + (f" (sending the goal failed: {failure})" if failure else ""))
         client.destroy()
     if outcome.get("rejected"):
         raise RosCliError(f"action {name} rejected the goal")
