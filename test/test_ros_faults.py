@@ -184,8 +184,12 @@ def test_packing_bringup_restarts_a_crashed_node_and_exits_1_when_one_crashed(me
 
 
 def test_a_second_suite_in_the_same_namespace_is_refused_and_a_namespace_moves_the_whole_suite(suite):
-    with pytest.raises(BringupError, match="already running on ROS_DOMAIN_ID .* in namespace ./.: .* answered"):
-        Bringup(parameters=NODE_PARAMETERS, env=node_env(suite.domain)).start()
+    intruder = Bringup(parameters=NODE_PARAMETERS, env=node_env(suite.domain))
+    try:
+        with pytest.raises(BringupError, match="already running on ROS_DOMAIN_ID .* in namespace ./.: .* answered"):
+            intruder.start()
+    finally:
+        intruder.stop()  # nothing to stop when refused; a suite started by mistake must not outlive the test
     other = start_suite(suite.domain, suite.mesh_paths, NODE_PARAMETERS, namespace="/robot2")
     try:
         expected = {"/robot2/plan_packing", "/robot2/packing/reset_scene", "/robot2/packing/plan_placement"}

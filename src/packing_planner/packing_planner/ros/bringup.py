@@ -60,7 +60,7 @@ SERVICE_TYPES = {  # relative names, as the nodes create them
     "plan_packing": "PlanPacking",
     "packing/select_object": "SelectObject",
 }
-RUNNING_SUITE_PROBE_S = 2.0  # how long a bringup looks for a suite already serving (discovery takes 0.3-1.8 s)
+RUNNING_SUITE_PROBE_S = 5.0  # s a bringup looks for a suite already serving (discovery: 0.3-1.8 s idle, more busy)
 RESPAWN_FIRST_S = 1.0  # a crashed node restarts after this, doubling per crash in a row ...
 RESPAWN_MAX_S = 30.0  # ... up to this
 RESPAWN_RESET_S = 60.0  # a node that ran this long without crashing starts again from RESPAWN_FIRST_S
