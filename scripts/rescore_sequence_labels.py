@@ -27,16 +27,18 @@ sys.path[:0] = [str(ROOT / "src" / package) for package in ("packing_sim", "pack
 from packing_planner.learning.label_shards import shard_paths  # noqa: E402
 from packing_planner.policies.sequence_teachers import tied_scores  # noqa: E402
 from packing_planner.settings import load_config  # noqa: E402
+from packing_sim.object_model import ObjectInstance, ObjectModel  # noqa: E402
 from packing_sim.object_sets import load_pool  # noqa: E402
 
 
-def rescored(arrays: dict[str, np.ndarray], volumes: dict[str, float], tolerance: float) -> np.ndarray:
+def rescored(arrays: dict[str, np.ndarray], models: dict[str, ObjectModel], tolerance: float) -> np.ndarray:
     """The score array of one shard under `tolerance` (slots the teacher did not score stay -inf)."""
     scores = arrays["score"].astype(np.float64).copy()
     for i, (names, scales, row) in enumerate(zip(arrays["object_name"], arrays["scale"], arrays["score"])):
         scored = [slot for slot in range(row.size) if names[slot] != "" and row[slot] > -np.inf]
         ratios = {slot: -float(row[slot]) for slot in scored}
-        slot_volumes = {slot: volumes[str(names[slot])] * float(scales[slot]) ** 3 for slot in scored}
+        slot_volumes = {slot: ObjectInstance(0, models[str(names[slot])], float(scales[slot])).volume
+                        for slot in scored}
         for slot, score in tied_scores(ratios, slot_volumes, tolerance).items():
             scores[i, slot] = score
     return scores.astype(arrays["score"].dtype)
@@ -52,7 +54,7 @@ def main() -> int:
     if not args.tolerance >= 0:
         parser.error(f"--tolerance must be >= 0, got {args.tolerance}")
     pool = load_pool(load_config(args.config), progress=False)
-    volumes = {model.name: model.volume for model in pool.models}
+    models = {model.name: model for model in pool.models}
     source = Path(args.source)
     paths = shard_paths(source)
     changed = states = 0
@@ -62,7 +64,7 @@ def main() -> int:
         if "chosen" not in arrays:
             parser.error(f"{path} holds worker labels, not bestfit labels")
         before = arrays["score"]
-        arrays["score"] = after = rescored(arrays, volumes, args.tolerance)
+        arrays["score"] = after = rescored(arrays, models, args.tolerance)
         scored = np.isfinite(after).any(axis=1)
         changed += int(np.sum((np.argmax(before, axis=1) != np.argmax(after, axis=1)) & scored))
         states += int(scored.sum())

@@ -87,6 +87,8 @@ def test_ratios_within_the_tolerance_tie_and_the_largest_volume_goes_first():
 
 def test_rescoring_labels_applies_the_tolerance_to_the_stored_ratios():
     import importlib.util
+    from types import SimpleNamespace
+
     from conftest import ROOT
 
     spec = importlib.util.spec_from_file_location("rescore", ROOT / "scripts" / "rescore_sequence_labels.py")
@@ -97,7 +99,8 @@ def test_rescoring_labels_applies_the_tolerance_to_the_stored_ratios():
         "object_name": np.array([["a", "b", "a", ""]]),
         "scale": np.array([[1.0, 1.0, 2.0, 1.0]]),
     }
-    scores = rescore.rescored(arrays, {"a": 0.001, "b": 0.002}, 0.1)
+    models = {name: SimpleNamespace(volume=volume) for name, volume in (("a", 0.001), ("b", 0.002))}
+    scores = rescore.rescored(arrays, models, 0.1)
     assert np.argmax(scores[0]) == 1  # b ties with a within 10 % and has twice the volume
     assert scores[0, 2] == pytest.approx(-1.30) and scores[0, 3] == -np.inf
 
