@@ -53,6 +53,8 @@ heuristics:
   teacher_candidates: 8     # HM-ranked candidates hm-check / hm-settled try in physics
   bestfit_candidates: 10    # objects (largest bounding box first) the bestfit sequence teacher scores
   bestfit_tolerance: 0.0    # ratios within this fraction of the best tie; the largest mesh volume goes first
+  bestfit_late_candidates: 0  # candidates once the box is bestfit_late_fill full (0: bestfit_candidates throughout)
+  bestfit_late_fill: 0.5    # mean box height / box height from which bestfit_late_candidates apply
 cases:
   items: 50
   scale_min: 0.8

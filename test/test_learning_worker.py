@@ -98,12 +98,18 @@ def test_bbox_pp_plans_a_case_with_a_trained_checkpoint(labelled, tiny_checkpoin
         result.simulator.close()
 
 
-def test_bad_worker_checkpoints_are_refused_naming_the_file(tiny_checkpoint, tmp_path):
+def test_bad_worker_checkpoints_are_refused_naming_the_file(tiny_checkpoint, tmp_path, monkeypatch):
+    from dataclasses import replace
+
     from packing_planner.learning.learned_placement import load_worker
+    from packing_planner.policies import methods
     from packing_planner.policies.methods import CheckpointError, make_method
 
+    monkeypatch.setitem(methods.PLACEMENTS, "pp", replace(methods.PLACEMENTS["pp"], shipped=tmp_path / "none.pt"))
     with pytest.raises(CheckpointError, match="learned: give the checkpoint"):
-        make_method("bbox-pp", CONFIG)
+        make_method("bbox-pp", CONFIG)  # no checkpoint given and none shipped
+    monkeypatch.setitem(methods.PLACEMENTS, "pp", replace(methods.PLACEMENTS["pp"], shipped=tiny_checkpoint))
+    assert make_method("bbox-pp", CONFIG)[1].worker.path == tiny_checkpoint  # the shipped one is the default
     with pytest.raises(CheckpointError, match="not found"):
         make_method("bbox-pp", CONFIG, placement_checkpoint=tmp_path / "missing.pt")
     corrupt = tmp_path / "corrupt.pt"
@@ -119,6 +125,16 @@ def test_bad_worker_checkpoints_are_refused_naming_the_file(tiny_checkpoint, tmp
     torch.save({"weights": 1}, other)
     with pytest.raises(CheckpointError, match="not a placement-worker checkpoint"):
         load_worker(other)
+
+
+def test_the_shipped_worker_checkpoint_loads_and_is_small():
+    from packing_planner.learning.learned_placement import load_worker
+    from packing_planner.policies.methods import PLACEMENTS
+
+    shipped = PLACEMENTS["pp"].shipped
+    assert shipped.stat().st_size < 20e6
+    worker = load_worker(shipped)
+    assert worker.factor == 2 and worker.candidates == 8 and worker.path == shipped
 
 
 def test_the_shipped_training_yaml_equals_the_defaults():

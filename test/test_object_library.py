@@ -308,6 +308,15 @@ def test_random_urdfs_are_the_first_that_pass_the_filters():
     assert [m.name for m in pool.models] == expected
 
 
+def test_held_out_blobs_skip_the_first_random_urdfs_and_leave_out_the_toys():
+    pool_config = PoolConfig(sources=("random_urdfs",), pybullet_random_urdfs=2, random_urdfs_skip=5)
+    pool = load_pool(CONFIG.replace(pool=pool_config))
+    assert [m.name for m in pool.models] == ["pybullet/random_urdfs/005", "pybullet/random_urdfs/006"]
+    both = PoolConfig(sources=("pybullet", "random_urdfs"))
+    with pytest.raises(ObjectSourceError, match="both"):
+        load_pool(CONFIG.replace(pool=both))
+
+
 def fake_models(count: int) -> list[ObjectModel]:
     return [
         ObjectModel(f"test/m{i}", "", "", "", 1e-4, (0.1, 0.05, 0.02), (0, 0, 0.01), 1, 1, 0.2, True, "easy")

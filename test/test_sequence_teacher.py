@@ -73,6 +73,21 @@ def test_only_the_largest_candidates_are_scored_and_the_rest_follow_in_bbox_orde
     assert [obj.instance_id for obj in ranked[2:]] == [1, 0]
 
 
+def test_the_late_candidate_count_applies_once_the_box_is_filled_far_enough(model_factory):
+    objects = [cube_instance(model_factory, i, (0.08 + 0.02 * i,) * 3) for i in range(4)]
+    config = PackingConfig(heuristics=HeuristicConfig(bestfit_candidates=2, bestfit_late_candidates=3,
+                                                      bestfit_late_fill=0.25))
+    teacher = BestFitSequence(config)
+    low = np.full(config.box.shape, 0.2 * config.box.height, np.float32)
+    teacher.rank(PackingState(low, tuple(objects), 0.0))
+    assert sorted(teacher.scores) == [2, 3]  # below a quarter full: the two largest
+    high = np.full(config.box.shape, 0.3 * config.box.height, np.float32)
+    teacher.rank(PackingState(high, tuple(objects), 0.0))
+    assert sorted(teacher.scores) == [1, 2, 3]  # over a quarter full: the three largest
+    with pytest.raises(ValueError, match="bestfit_late_fill"):
+        BestFitSequence(PackingConfig(heuristics=HeuristicConfig(bestfit_late_fill=1.5)))
+
+
 def test_ratios_within_the_tolerance_tie_and_the_largest_volume_goes_first():
     ratios = {0: 1.00, 1: 1.08, 2: 1.30, 3: float("inf")}
     volumes = {0: 0.001, 1: 0.004, 2: 0.010, 3: 0.020}

@@ -4,7 +4,8 @@ installs; `ros2 launch packing_planner packing.launch.py`). On a PyPI-only insta
 Arguments: config_file (PackingConfig YAML; default: the installed share/packing_planner/config/
 packing.yaml), namespace (of the whole suite; every name is relative), placement_policy
 (hm | hm-j | stable-hm | packit | random), sequence_policy (bbox | volume | random | bestfit | sp),
-call_timeout (s), worker_checkpoint / manager_checkpoint (of a learned placement / sequence policy; empty for heuristics).
+call_timeout (s), worker_checkpoint / manager_checkpoint (of a learned placement / sequence policy; empty:
+a heuristic, or the shipped one for pp / sp).
 """
 import os
 

@@ -64,6 +64,8 @@ class HeuristicConfig:
     teacher_candidates: int = 8  # HM-ranked candidates the physics teachers try in the simulator
     bestfit_candidates: int = 10  # objects (largest bounding box first) the bestfit sequence teacher scores
     bestfit_tolerance: float = 0.0  # bestfit: ratios within this fraction of the best tie; the largest volume wins
+    bestfit_late_candidates: int = 0  # bestfit scores this many once the box is bestfit_late_fill full (0: never)
+    bestfit_late_fill: float = 0.5  # mean box height over box height from which bestfit_late_candidates apply
 
 
 @dataclass(frozen=True)

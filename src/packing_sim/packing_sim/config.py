@@ -83,6 +83,7 @@ class PoolConfig:
     sources: tuple[str, ...] = ("ycb", "pybullet")
     min_largest_side: float = 0.07  # leave out dice, marbles, nuts, small fruit and balls
     pybullet_random_urdfs: int = 60  # how many of random_urdfs/000..999 join the pool
+    random_urdfs_skip: int = 0  # random_urdfs folders (numeric order) passed over first: held-out meshes
     random_urdf_scale: float = 1.6  # enlarges those blobs (arbitrary URDF size) to YCB-like sizes
     # easy = regular shapes: volume / bbox volume, volume / hull volume, thinness
     easy_min_bbox_fill: float = 0.45

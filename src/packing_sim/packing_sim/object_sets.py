@@ -110,9 +110,10 @@ def load_pool(
     """Analyse the configured meshes (or those under `objects_dir`) into an ObjectPool.
 
     The pool is `objects_dir` alone when given, else the sources of
-    `config.pool.sources` ("ycb", "pybullet"), with the first
-    `pool.pybullet_random_urdfs` random_urdfs (numeric order) that pass the
-    filters. Models listed in `pool.excluded` or whose largest side is under
+    `config.pool.sources` ("ycb", "pybullet", or "random_urdfs": the pybullet
+    blobs without the toys), with the first `pool.pybullet_random_urdfs`
+    random_urdfs (numeric order, after the first `pool.random_urdfs_skip`)
+    that pass the filters. Models listed in `pool.excluded` or whose largest side is under
     `pool.min_largest_side` are left out; unusable meshes are recorded in
     `errors`. `names` restricts the pool to these model names (KeyError for a
     name no source provides). Cached analyses are loaded in this process; the
@@ -153,6 +154,7 @@ def _with_random_urdfs(
     wanted = config.pool.pybullet_random_urdfs
     fixed = [source for source in candidates if not source.name.startswith(RANDOM_URDF_PREFIX)]
     randoms = [source for source in candidates if source.name.startswith(RANDOM_URDF_PREFIX)]
+    randoms = randoms[config.pool.random_urdfs_skip:]
     ordered = fixed + randoms[:wanted]
     results = dict(_analyse_all(ordered, config, workers, progress, cache))
     next_index = len(ordered) - len(fixed)
@@ -168,14 +170,20 @@ def _with_random_urdfs(
 
 
 def _configured_sources(pool: PoolConfig) -> list[MeshSource]:
+    if {"pybullet", "random_urdfs"} <= set(pool.sources):
+        raise ObjectSourceError("pool.sources has both 'pybullet' and 'random_urdfs' ('pybullet' includes the blobs)")
     sources: list[MeshSource] = []
     for source_name in pool.sources:
         if source_name == "ycb":
             sources.extend(ycb_sources())
         elif source_name == "pybullet":
             sources.extend(pybullet_sources(ALL_RANDOM_URDFS, pool.random_urdf_scale))
+        elif source_name == "random_urdfs":  # the blobs alone
+            blobs = pybullet_sources(ALL_RANDOM_URDFS, pool.random_urdf_scale)
+            sources.extend(source for source in blobs if source.name.startswith(RANDOM_URDF_PREFIX))
         else:
-            raise ObjectSourceError(f"unknown pool source {source_name!r} in pool.sources; use 'ycb' and/or 'pybullet'")
+            raise ObjectSourceError(f"unknown pool source {source_name!r} in pool.sources; "
+                                    "use 'ycb', 'pybullet' and/or 'random_urdfs'")
     return sources
 
 

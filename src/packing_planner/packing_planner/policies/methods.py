@@ -95,7 +95,7 @@ PLACEMENTS: dict[str, PolicyKind[PlacementPolicy]] = {
         lambda config, seed, model: SettledHM(config.box, config.heuristics), needs_simulator=True
     ),
     "pp": PolicyKind(_learned("learned_placement", "build_placement"),
-                     load=_learned("learned_placement", "load_worker")),
+                     load=_learned("learned_placement", "load_worker"), shipped=SHIPPED / "worker.pt"),
 }
 
 def node_placements() -> dict[str, PolicyKind[PlacementPolicy]]:

@@ -1,7 +1,9 @@
 """Sequence teachers for the learned manager: objects ranked by how well HM can fit them now.
 
 `bestfit`: among the `heuristics.bestfit_candidates` remaining objects with the
-largest bounding-box volume, pack first the one whose best HM placement adds
+largest bounding-box volume (`heuristics.bestfit_late_candidates` once the
+mean box height reaches `bestfit_late_fill` of the box's, if that is set),
+pack first the one whose best HM placement adds
 the least volume under the box heightmap per unit of its own (mesh) volume:
 an object that fills a hole scores near 1, one that leaves voids under or
 beside it more. With `heuristics.bestfit_tolerance` t > 0, every ratio within
@@ -67,6 +69,12 @@ class BestFitSequence:
             raise ValueError(
                 f"heuristics.bestfit_candidates must be at least 1, got {config.heuristics.bestfit_candidates}"
             )
+        if config.heuristics.bestfit_late_candidates < 0:
+            raise ValueError(f"heuristics.bestfit_late_candidates must be >= 0 (0: off), "
+                             f"got {config.heuristics.bestfit_late_candidates}")
+        if not 0.0 <= config.heuristics.bestfit_late_fill <= 1.0:
+            raise ValueError(f"heuristics.bestfit_late_fill must be a fraction of the box height in [0, 1], "
+                             f"got {config.heuristics.bestfit_late_fill}")
         if not 0.0 <= config.heuristics.bestfit_tolerance < math.inf:
             raise ValueError(
                 f"heuristics.bestfit_tolerance must be a fraction >= 0, got {config.heuristics.bestfit_tolerance}"
@@ -78,12 +86,20 @@ class BestFitSequence:
 
     def rank(self, state: PackingState) -> list[ObjectInstance]:
         ordered = top_k_by_bbox(state.remaining, None)
-        scored = ordered[: self._config.heuristics.bestfit_candidates]
+        scored = ordered[: self.candidates(state.box_heightmap)]
         ratios = {obj.instance_id: self.fit_ratio(state.box_heightmap, obj) for obj in scored}
         self.scores = tied_scores(ratios, {obj.instance_id: obj.volume for obj in scored},
                                   self._config.heuristics.bestfit_tolerance)
         best = sorted(scored, key=lambda obj: -self.scores[obj.instance_id])  # stable: ties keep bbox order
         return best + ordered[len(scored):]
+
+    def candidates(self, box_heightmap: np.ndarray) -> int:
+        """How many of the largest objects to score: the late count once the box is filled far enough."""
+        heuristics = self._config.heuristics
+        fill = float(np.mean(box_heightmap)) / self._config.box.height
+        if heuristics.bestfit_late_candidates > 0 and fill >= heuristics.bestfit_late_fill:
+            return heuristics.bestfit_late_candidates
+        return heuristics.bestfit_candidates
 
     def fit_ratio(self, box_heightmap: np.ndarray, instance: ObjectInstance) -> float:
         """Added volume of HM's placement over the object's volume; inf where it has no legal placement."""

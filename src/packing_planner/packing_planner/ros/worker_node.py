@@ -13,8 +13,8 @@ Parameters
   heuristics, objective, limits; see packing_sim.ros_config);
   placement_policy (hm | stable-hm | packit | random | random-legal, or a learned one): used when a
   request names none; heightmap_cache_mb: megabytes of per-orientation object heightmaps kept (LRU);
-  worker_checkpoint: the checkpoint of a learned placement_policy, read once at start (empty for a
-  heuristic).
+  worker_checkpoint: the checkpoint of a learned placement_policy, read once at start (empty: a
+  heuristic, or for pp the shipped packing_planner/checkpoints/worker.pt).
 """
 from __future__ import annotations
 
