@@ -20,9 +20,10 @@ sim:
   inside_tolerance: 0.003  # m: packed = settled mesh inside floor, walls and lid within this
   scan_geometry: visual  # the box scan ray casts visual meshes, or "collision": the convex parts physics collides
 pool:
-  sources: [ycb, pybullet]
+  sources: [ycb, pybullet]  # also: random_urdfs (the pybullet blobs without the toys)
   min_largest_side: 0.07   # leave out dice, marbles, nuts, small fruit and balls
   pybullet_random_urdfs: 60
+  random_urdfs_skip: 0     # random_urdfs folders passed over first (config/held_out_meshes.yaml: 200)
   random_urdf_scale: 1.6   # random_urdfs blobs enlarged to YCB-like sizes
   easy_min_bbox_fill: 0.45
   easy_min_convexity: 0.85
