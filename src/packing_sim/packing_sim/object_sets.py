@@ -47,6 +47,7 @@ from packing_sim.mesh_sources import (
     ycb_sources,
 )
 from packing_sim.object_model import MeshError, ObjectInstance, ObjectModel
+from packing_sim.parent_watch import exit_with_parent
 
 LOG = logging.getLogger(__name__)
 
@@ -222,7 +223,8 @@ def _analyse_all(
                 results.append((source.name, _analysed_or_error(source, config.pool, config.box, cache)))
                 bar.update()
         else:
-            with ProcessPoolExecutor(min(workers, len(misses)), mp_context=process_context()) as executor:
+            with ProcessPoolExecutor(min(workers, len(misses)), mp_context=process_context(),
+                                     initializer=exit_with_parent) as executor:
                 futures = {
                     executor.submit(_analysed_or_error, source, config.pool, config.box, cache): source
                     for source in misses

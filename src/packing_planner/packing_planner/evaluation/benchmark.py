@@ -29,6 +29,7 @@ from packing_msgs_py.plan import PackingPlan
 from packing_sim.config import config_to_dict
 from packing_planner.settings import PackingConfig
 from packing_sim.object_model import ObjectInstance, ObjectModel
+from packing_sim.parent_watch import exit_with_parent
 from packing_sim.simulator import PackingSimulator
 
 from packing_planner.evaluation.cases import prepare_case
@@ -59,6 +60,7 @@ _worker: dict[str, Any] = {}
 
 def _init_worker(config: PackingConfig, worker_checkpoint: str | None = None,
                  manager_checkpoint: str | None = None) -> None:
+    exit_with_parent()
     _worker["config"] = config
     _worker["checkpoints"] = (manager_checkpoint, worker_checkpoint)
     _worker["simulator"] = PackingSimulator(config.box, config.sim)

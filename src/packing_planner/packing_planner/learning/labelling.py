@@ -35,6 +35,7 @@ from tqdm import tqdm
 from packing_msgs_py.plan import PackingPlan
 from packing_sim.mesh_cache import cache_key, write_json
 from packing_sim.object_model import ObjectInstance, ObjectModel
+from packing_sim.parent_watch import exit_with_parent
 from packing_sim.simulator import PackingSimulator
 
 from packing_planner.evaluation.cases import prepare_case
@@ -185,6 +186,7 @@ def write_shard(path: Path, rows: Sequence[dict[str, Any]], case_seed: int) -> N
 
 
 def _init_worker(config: PackingConfig) -> None:
+    exit_with_parent()
     _worker["config"] = config
     _worker["simulator"] = PackingSimulator(config.box, config.sim)
 
