@@ -3,10 +3,9 @@
 `bestfit`: among the `heuristics.bestfit_candidates` remaining objects with the
 largest bounding-box volume (`heuristics.bestfit_late_candidates` once the
 mean box height reaches `bestfit_late_fill` of the box's, if that is set),
-pack first the one whose best HM placement adds
-the least volume under the box heightmap per unit of its own (mesh) volume:
-an object that fills a hole scores near 1, one that leaves voids under or
-beside it more. With `heuristics.bestfit_tolerance` t > 0, every ratio within
+pack first the one whose best HM placement adds the least volume under the
+box heightmap per unit of its own (mesh) volume: an object that fills a hole
+scores near 1, one that leaves voids under or beside it more. With `heuristics.bestfit_tolerance` t > 0, every ratio within
 a fraction t of the best one counts as the best, and of those the object with
 the largest mesh volume goes first (so near-ties go to the object that fills
 more of the box, not to the smallest one that fits a hole as well). The others
