@@ -395,8 +395,10 @@ def build_parser() -> argparse.ArgumentParser:
     p.add_argument("--items", type=int, default=50)
     p.add_argument("--seed", type=int, default=0)
     p.add_argument("--method", default=BEST_HEURISTIC)
-    p.add_argument("--manager-checkpoint", help="checkpoint of a learned sequence policy (heuristics take none)")
-    p.add_argument("--worker-checkpoint", help="checkpoint of a learned placement policy (heuristics take none)")
+    p.add_argument("--manager-checkpoint",
+                   help="checkpoint of a learned sequence policy (sp: the shipped one if none; heuristics take none)")
+    p.add_argument("--worker-checkpoint",
+                   help="checkpoint of a learned placement policy (pp: the shipped one if none; heuristics take none)")
     p.add_argument("--json", default="plan.json")
     p.add_argument("--png", default="plan.png")
     p.add_argument("--execute", action="store_true",
@@ -427,8 +429,10 @@ def build_parser() -> argparse.ArgumentParser:
                    help="shard folder: each finished (case, method) is saved there and a rerun skips it")
     p.add_argument("--json", default="benchmark.json")
     p.add_argument("--png", help="plot path (default: next to the JSON)")
-    p.add_argument("--worker-checkpoint", help="checkpoint of the learned placement policy (methods ending in pp)")
-    p.add_argument("--manager-checkpoint", help="checkpoint of the learned sequence policy (methods starting sp)")
+    p.add_argument("--worker-checkpoint",
+                   help="checkpoint of the learned placement policy (methods ending in pp; default: the shipped one)")
+    p.add_argument("--manager-checkpoint",
+                   help="checkpoint of the learned sequence policy (methods starting sp; default: the shipped one)")
     _add_backend(p)
     p.add_argument("--ablation", choices=("k", "intervals", "resolution"),
                    help="the paper's ablations for the one method in --methods: top-K (0, 10, 20, 30), orientation "
