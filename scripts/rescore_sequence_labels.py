@@ -24,7 +24,7 @@ import numpy as np
 ROOT = Path(__file__).resolve().parents[1]
 sys.path[:0] = [str(ROOT / "src" / package) for package in ("packing_sim", "packing_planner", "packing_msgs_py")]
 
-from packing_planner.learning.label_shards import shard_paths  # noqa: E402
+from packing_planner.learning.label_shards import label_kind, shard_paths  # noqa: E402
 from packing_planner.policies.sequence_teachers import tied_scores  # noqa: E402
 from packing_planner.settings import load_config  # noqa: E402
 from packing_sim.object_model import ObjectInstance, ObjectModel  # noqa: E402
@@ -61,7 +61,7 @@ def main() -> int:
     for path in paths:
         with np.load(path) as data:
             arrays = {key: data[key] for key in data.files}
-        if "chosen" not in arrays:
+        if label_kind(arrays) != "manager":
             parser.error(f"{path} holds worker labels, not bestfit labels")
         before = arrays["score"]
         arrays["score"] = after = rescored(arrays, models, args.tolerance)

@@ -42,3 +42,22 @@ def test_a_method_that_tries_nothing_in_physics_is_no_teacher():
     check_teacher("bestfit+hm")  # a sequence teacher: manager labels
     with pytest.raises(ValueError, match="is no teacher"):
         check_teacher("bbox-hm")
+
+
+def test_labels_of_the_other_kind_are_refused_naming_the_shard(boxes, tmp_path):
+    from packing_planner.learning.label_shards import LabelDataError, label_kind, shard_paths
+    from packing_planner.learning.manager_data import LabelledSequenceStates
+    from packing_planner.learning.worker_data import LabelledStates
+
+    worker = run_labelling(CONFIG, boxes, "all", cases=1, items=3, seed=5, teacher="bbox+hm-check",
+                           out=tmp_path / "worker", workers=1, progress=False)
+    manager = run_labelling(CONFIG, boxes, "all", cases=1, items=3, seed=5, teacher="bestfit+hm",
+                            out=tmp_path / "manager", workers=1, progress=False)
+    worker_shards, manager_shards = shard_paths(worker["folder"]), shard_paths(manager["folder"])
+    assert label_kind(dict(np.load(worker_shards[0]))) == "worker"
+    assert label_kind(dict(np.load(manager_shards[0]))) == "manager"
+    with pytest.raises(LabelDataError, match=r"case0000.npz holds manager labels, not worker labels"):
+        LabelledStates(manager_shards, CONFIG, boxes, 2, 0.002)
+    with pytest.raises(LabelDataError, match=r"case0000.npz holds worker labels, not manager labels"):
+        LabelledSequenceStates(worker_shards, CONFIG, boxes, 4, 0.05)
+    assert len(LabelledStates(worker_shards, CONFIG, boxes, 2, 0.002)) == 3

@@ -3,8 +3,8 @@
 `ShardStates` is what the worker's and the manager's training data share: it
 reads shards, checks that the pool has their objects, indexes their states in
 the order added, and keeps each state's built sample until told to forget it.
-Subclasses say which array counts the states and holds the action taken, and
-build the samples.
+Subclasses say whose labels they read (a worker's or a manager's: a shard of
+the other kind is refused) and build the samples.
 """
 from __future__ import annotations
 
@@ -31,11 +31,19 @@ def shard_paths(labels: str | Path) -> list[Path]:
     return paths
 
 
+TEACHER_OF = {"worker": "placement", "manager": "sequence"}  # which teacher writes each kind of labels
+
+
+def label_kind(arrays: dict[str, np.ndarray]) -> str:
+    """Whose labels a shard's arrays hold: "manager" (a sequence teacher's, per slot) or "worker"."""
+    return "manager" if "chosen" in arrays else "worker"
+
+
 class ShardStates:
     """Every labelled state of some shards; samples built on first use (by the subclass's `_build`)."""
 
     TAKEN = "taken"  # the array holding each state's action, by its position among the candidates or slots
-    KIND = "states"  # what the states are, for error messages
+    KIND = "worker"  # whose labels these states are (label_kind)
 
     def __init__(self, paths: Sequence[Path], config: PackingConfig, models: Sequence[ObjectModel], factor: int,
                  temperature: float) -> None:
@@ -48,11 +56,17 @@ class ShardStates:
         for path in paths:
             self.add(path)
         if paths and not self._states:
-            raise LabelDataError(f"the label shards ({len(paths)}) hold no {self.KIND}")
+            raise LabelDataError(f"the label shards ({len(paths)}) hold no {self.KIND} states")
 
     def _count(self, path: Path, arrays: dict[str, np.ndarray]) -> int:
-        """How many states the shard holds; raises LabelDataError for a shard of another kind."""
-        raise NotImplementedError
+        """How many states the shard holds; raises LabelDataError for a shard of the other kind."""
+        if arrays["reward"].shape[0] == 0:
+            return 0
+        kind = label_kind(arrays)
+        if kind != self.KIND:
+            raise LabelDataError(f"{path} holds {kind} labels, not {self.KIND} labels "
+                                 f"(label with a {TEACHER_OF[self.KIND]} teacher)")
+        return int(arrays[self.TAKEN].size)
 
     def add(self, path: Path) -> list[int]:
         """The states of one more shard; their indices."""

@@ -20,7 +20,7 @@ from packing_sim.object_model import ObjectInstance, ObjectModel
 from packing_sim.object_views import square_principal_views
 
 from packing_planner.learning.manager_inputs import CHANNELS, assemble, state_planes, view_planes
-from packing_planner.learning.label_shards import LabelDataError, ShardStates
+from packing_planner.learning.label_shards import ShardStates
 from packing_planner.settings import PackingConfig
 
 
@@ -55,19 +55,12 @@ class LabelledSequenceStates(ShardStates):
     """Every labelled manager state of some shards, as ManagerSamples built on first use."""
 
     TAKEN = "chosen"
-    KIND = "manager states"
+    KIND = "manager"
 
     def __init__(self, paths: Sequence[Path], config: PackingConfig, models: Sequence[ObjectModel], factor: int,
                  temperature: float) -> None:
         self._views: dict[tuple[str, float], tuple[np.ndarray, np.ndarray]] = {}
         super().__init__(paths, config, models, factor, temperature)
-
-    def _count(self, path: Path, arrays: dict[str, np.ndarray]) -> int:
-        if "chosen" not in arrays:
-            if arrays["reward"].shape[0] == 0:
-                return 0
-            raise LabelDataError(f"{path} holds worker labels, not manager labels (label with a sequence teacher)")
-        return int(arrays["chosen"].size)
 
     def sample(self, index: int) -> ManagerSample:
         """State `index` (planes as float32)."""

@@ -67,9 +67,6 @@ class LabelledStates(ShardStates):
         self.object_heightmaps = lru_cache(maxsize=512)(self._object_heightmaps)  # (name, scale) -> per orientation
         super().__init__(paths, config, models, factor, temperature)
 
-    def _count(self, path: Path, arrays: dict[str, np.ndarray]) -> int:
-        return int(arrays["scale"].size)
-
     def sample(self, index: int, symmetry: int = 0) -> WorkerSample:
         """State `index` under `symmetry` (planes as float32)."""
         built = self.built(index)
