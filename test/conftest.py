@@ -191,3 +191,33 @@ def suite(mesh_paths):
     yield running
     codes = stop_suite(running)
     assert codes == {"sim_node": 0, "worker_node": 0, "manager_node": 0}, running.logs()
+
+
+def check_checkpoint_rules(monkeypatch, tmp_path, table: dict, policy: str, method: str, config, tiny: Path,
+                           load, loaded_path, net_name: str) -> None:
+    """What every learned policy's checkpoints must do: the shipped one is the default, bad files are refused.
+
+    `table`/`policy` name its registry entry (SEQUENCES/"sp"), `method` a method that uses it, `tiny` a
+    trained tiny checkpoint, `load` its loader, `loaded_path(policies)` the file the method's built
+    policies loaded, and `net_name` the network its wrong-width error names.
+    """
+    from dataclasses import replace
+
+    import torch
+
+    from packing_planner.policies.methods import CheckpointError, make_method
+
+    monkeypatch.setitem(table, policy, replace(table[policy], shipped=tmp_path / "none.pt"))
+    with pytest.raises(CheckpointError, match="learned: give the checkpoint"):
+        make_method(method, config)  # no checkpoint given and none shipped
+    monkeypatch.setitem(table, policy, replace(table[policy], shipped=tiny))
+    assert loaded_path(make_method(method, config)) == tiny  # the shipped one is the default
+    corrupt = tmp_path / "corrupt.pt"
+    corrupt.write_bytes(b"not a checkpoint")
+    with pytest.raises(CheckpointError, match="corrupt.pt cannot be read"):
+        load(corrupt)
+    saved = torch.load(tiny, weights_only=False)
+    wrong = tmp_path / "wrong.pt"
+    torch.save({**saved, "train_config": {**saved["train_config"], "width": 8}}, wrong)
+    with pytest.raises(CheckpointError, match=f"wrong.pt does not fit {net_name} of width 8"):
+        load(wrong)

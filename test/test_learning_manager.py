@@ -126,27 +126,13 @@ def test_sp_hm_plans_a_case_with_a_trained_checkpoint(labelled, tiny_checkpoint)
 
 
 def test_bad_manager_checkpoints_are_refused_naming_the_file(tiny_checkpoint, tmp_path, monkeypatch):
-    from dataclasses import replace
-
+    from conftest import check_checkpoint_rules
     from packing_planner.learning.learned_sequence import load_manager
-    from packing_planner.policies.methods import CheckpointError, make_method
+    from packing_planner.policies.methods import SEQUENCES, CheckpointError
 
-    from packing_planner.policies import methods
-
-    monkeypatch.setitem(methods.SEQUENCES, "sp", replace(methods.SEQUENCES["sp"], shipped=tmp_path / "none.pt"))
-    with pytest.raises(CheckpointError, match="learned: give the checkpoint"):
-        make_method("sp-hm", CONFIG)  # no checkpoint given and none shipped
-    monkeypatch.setitem(methods.SEQUENCES, "sp", replace(methods.SEQUENCES["sp"], shipped=tiny_checkpoint))
-    assert make_method("sp-hm", CONFIG)[0].manager.path == tiny_checkpoint  # the shipped one is the default
-    corrupt = tmp_path / "corrupt.pt"
-    corrupt.write_bytes(b"not a checkpoint")
-    with pytest.raises(CheckpointError, match="corrupt.pt cannot be read"):
-        load_manager(corrupt)
+    check_checkpoint_rules(monkeypatch, tmp_path, SEQUENCES, "sp", "sp-hm", CONFIG, tiny_checkpoint, load_manager,
+                           lambda policies: policies[0].manager.path, "a manager network")
     saved = torch.load(tiny_checkpoint, weights_only=False)
-    wrong = tmp_path / "wrong.pt"
-    torch.save({**saved, "train_config": {**saved["train_config"], "width": 8}}, wrong)
-    with pytest.raises(CheckpointError, match="wrong.pt does not fit a manager network of width 8"):
-        load_manager(wrong)
     worker = tmp_path / "worker.pt"
     torch.save({key: value for key, value in saved.items() if key != "role"}, worker)
     with pytest.raises(CheckpointError, match="not a sequence-manager checkpoint"):

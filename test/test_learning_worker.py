@@ -99,28 +99,14 @@ def test_bbox_pp_plans_a_case_with_a_trained_checkpoint(labelled, tiny_checkpoin
 
 
 def test_bad_worker_checkpoints_are_refused_naming_the_file(tiny_checkpoint, tmp_path, monkeypatch):
-    from dataclasses import replace
-
+    from conftest import check_checkpoint_rules
     from packing_planner.learning.learned_placement import load_worker
-    from packing_planner.policies import methods
-    from packing_planner.policies.methods import CheckpointError, make_method
+    from packing_planner.policies.methods import PLACEMENTS, CheckpointError, make_method
 
-    monkeypatch.setitem(methods.PLACEMENTS, "pp", replace(methods.PLACEMENTS["pp"], shipped=tmp_path / "none.pt"))
-    with pytest.raises(CheckpointError, match="learned: give the checkpoint"):
-        make_method("bbox-pp", CONFIG)  # no checkpoint given and none shipped
-    monkeypatch.setitem(methods.PLACEMENTS, "pp", replace(methods.PLACEMENTS["pp"], shipped=tiny_checkpoint))
-    assert make_method("bbox-pp", CONFIG)[1].worker.path == tiny_checkpoint  # the shipped one is the default
+    check_checkpoint_rules(monkeypatch, tmp_path, PLACEMENTS, "pp", "bbox-pp", CONFIG, tiny_checkpoint, load_worker,
+                           lambda policies: policies[1].worker.path, "a U-Net")
     with pytest.raises(CheckpointError, match="not found"):
         make_method("bbox-pp", CONFIG, placement_checkpoint=tmp_path / "missing.pt")
-    corrupt = tmp_path / "corrupt.pt"
-    corrupt.write_bytes(b"not a checkpoint")
-    with pytest.raises(CheckpointError, match="corrupt.pt cannot be read"):
-        load_worker(corrupt)
-    saved = torch.load(tiny_checkpoint, weights_only=False)
-    wrong = tmp_path / "wrong.pt"
-    torch.save({**saved, "train_config": {**saved["train_config"], "width": 8}}, wrong)
-    with pytest.raises(CheckpointError, match="wrong.pt does not fit a U-Net of width 8"):
-        load_worker(wrong)
     other = tmp_path / "other.pt"
     torch.save({"weights": 1}, other)
     with pytest.raises(CheckpointError, match="not a placement-worker checkpoint"):
