@@ -47,6 +47,7 @@ heightmaps:
 heuristics:
   hm_resolution: 100
   hm_tie_break: 0.01
+  hm_lid_margin: 0.0        # m: HM keeps planned tops this far below the lid
   stable_contact_tolerance: 0.002
   stable_max_candidates: 300
   stable_min_support: 3

@@ -553,3 +553,14 @@ def test_a_node_reads_its_policys_checkpoint_at_start_and_only_that_one(fake_lea
         other.factory("fake")
     with pytest.raises(UnknownMethodError, match="unknown sequence policy 'teleport'"):
         NodePolicies("sequence", SEQUENCES, "teleport", None)
+
+
+def test_hm_keeps_planned_tops_the_lid_margin_below_the_lid():
+    tall = cuboid(20, 20, BOX.height - 0.004)  # fits the empty box with 4 mm to spare
+    assert HeightmapMinimization(BOX, HeuristicConfig()).choose(empty_box(), [tall]) is not None
+    assert HeightmapMinimization(BOX, HeuristicConfig(hm_lid_margin=0.005)).choose(empty_box(), [tall]) is None
+    lower = cuboid(20, 20, BOX.height - 0.006)
+    choice = HeightmapMinimization(BOX, HeuristicConfig(hm_lid_margin=0.005)).choose(empty_box(), [lower])
+    assert choice is not None and choice.z + lower.height <= BOX.height - 0.005
+    with pytest.raises(ValueError, match="hm_lid_margin"):
+        HeightmapMinimization(BOX, HeuristicConfig(hm_lid_margin=-0.001))

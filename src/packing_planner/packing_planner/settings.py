@@ -57,6 +57,7 @@ class HeuristicConfig:
 
     hm_resolution: int = 100  # HM's own heightmap resolution (pixels along x)
     hm_tie_break: float = 0.01  # bottom-left term, per metre of x + y, in m^3 units
+    hm_lid_margin: float = 0.0  # HM keeps planned tops this far (m) below the lid
     stable_contact_tolerance: float = 0.002  # a bottom pixel within this of the support touches it
     stable_max_candidates: int = 300  # Stable HM checks at most this many HM-ranked candidates
     stable_min_support: int = 3  # contact pixels needed for a support polygon

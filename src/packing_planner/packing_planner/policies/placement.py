@@ -103,6 +103,9 @@ class HeightmapMinimization:
     name = "hm"
 
     def __init__(self, box: BoxSpec, heuristics: HeuristicConfig) -> None:
+        if not 0.0 <= heuristics.hm_lid_margin < box.height:
+            raise ValueError(f"heuristics.hm_lid_margin must be >= 0 m and below the box height ({box.height} m), "
+                             f"got {heuristics.hm_lid_margin}")
         self._box = box
         self._heuristics = heuristics
         self._factor = hm_factor(box, heuristics.hm_resolution)
@@ -121,7 +124,7 @@ class HeightmapMinimization:
             box_heightmap,
             list(heightmaps),
             self._factor,
-            self._box.height,
+            self._box.height - self._heuristics.hm_lid_margin,
             self._heuristics.hm_tie_break,
             self._box.pixel_size,
         )
