@@ -60,13 +60,12 @@ class ShardStates:
 
     def _count(self, path: Path, arrays: dict[str, np.ndarray]) -> int:
         """How many states the shard holds; raises LabelDataError for a shard of the other kind."""
-        if arrays["reward"].shape[0] == 0:
-            return 0
+        count = int(arrays["reward"].shape[0])  # one reward row per state, in both kinds
         kind = label_kind(arrays)
-        if kind != self.KIND:
+        if count and kind != self.KIND:
             raise LabelDataError(f"{path} holds {kind} labels, not {self.KIND} labels "
                                  f"(label with a {TEACHER_OF[self.KIND]} teacher)")
-        return int(arrays[self.TAKEN].size)
+        return count
 
     def add(self, path: Path) -> list[int]:
         """The states of one more shard; their indices."""
