@@ -88,6 +88,23 @@ def test_the_late_candidate_count_applies_once_the_box_is_filled_far_enough(mode
         BestFitSequence(PackingConfig(heuristics=HeuristicConfig(bestfit_late_fill=1.5)))
 
 
+def test_the_volume_exponent_moves_the_choice_from_the_larger_to_the_smaller_object(model_factory):
+    small = cube_instance(model_factory, 0, (0.08, 0.08, 0.08))
+    large = cube_instance(model_factory, 1, (0.16, 0.16, 0.16))
+    pins = np.zeros(CONFIG.box.shape, np.float32)
+    pins[::10, ::10] = 0.01  # 1 cm pins every 2 cm: every object stands on them over a 1 cm void
+    state = PackingState(pins, (small, large), 0.0)
+    by_ratio = BestFitSequence(CONFIG)  # voids per unit of volume: 1 cm under 8 cm vs under 16 cm
+    assert [obj.instance_id for obj in by_ratio.rank(state)] == [1, 0]
+    assert by_ratio.fit_ratio(pins, small) == pytest.approx(1.125, rel=0.05)
+    absolute = BestFitSequence(PackingConfig(heuristics=HeuristicConfig(bestfit_candidates=2,
+                                                                        bestfit_volume_exponent=0.0)))
+    assert [obj.instance_id for obj in absolute.rank(state)] == [0, 1]  # absolute voids: 64 vs 256 cm^3
+    assert absolute.fit_ratio(pins, small) == pytest.approx(1.0 + 0.01 * 0.08**2 / 1e-3, rel=0.05)
+    with pytest.raises(ValueError, match="bestfit_volume_exponent"):
+        BestFitSequence(PackingConfig(heuristics=HeuristicConfig(bestfit_volume_exponent=1.5)))
+
+
 def test_ratios_within_the_tolerance_tie_and_the_largest_volume_goes_first():
     ratios = {0: 1.00, 1: 1.08, 2: 1.30, 3: float("inf")}
     volumes = {0: 0.001, 1: 0.004, 2: 0.010, 3: 0.020}

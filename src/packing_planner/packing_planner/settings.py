@@ -67,6 +67,7 @@ class HeuristicConfig:
     bestfit_tolerance: float = 0.0  # bestfit: ratios within this fraction of the best tie; the largest volume wins
     bestfit_late_candidates: int = 0  # bestfit scores this many once the box is bestfit_late_fill full (0: never)
     bestfit_late_fill: float = 0.5  # mean box height over box height from which bestfit_late_candidates apply
+    bestfit_volume_exponent: float = 1.0  # bestfit: voids per unit of volume**p (1: the ratio; 0: absolute voids)
 
 
 @dataclass(frozen=True)

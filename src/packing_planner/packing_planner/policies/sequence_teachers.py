@@ -9,7 +9,10 @@ scores near 1, one that leaves voids under or beside it more. With `heuristics.b
 a fraction t of the best one counts as the best, and of those the object with
 the largest mesh volume goes first (so near-ties go to the object that fills
 more of the box, not to the smallest one that fits a hole as well). The others
-follow in bounding-box order. It costs one HM
+follow in bounding-box order. With `heuristics.bestfit_volume_exponent` p < 1
+the voids are measured per unit of volume**p instead (1 + voids / (V**p
+VOLUME_REF**(1-p)); p = 1 is the ratio, p = 0 absolute voids), which favours
+smaller objects more. It costs one HM
 search per scored object, and needs nothing but the heightmaps (no physics),
 so a network can learn it from cheap labels. `scores` keeps the last ranking's
 teacher scores (minus the ratio, higher is better) for the labeller.
@@ -36,6 +39,7 @@ def added_volume(box_heightmap: np.ndarray, choice: PlacementChoice, pixel_size:
     return float(np.sum(after, dtype=np.float64) - np.sum(box_heightmap, dtype=np.float64)) * pixel_size**2
 
 
+VOLUME_REF = 1e-3  # m^3 (1 L): volume**p is scaled by VOLUME_REF**(1-p), so ratios stay near 1 for any p
 TIE_BONUS = 0.1  # score added to the tied ratios, in proportion to mesh volume (two manager temperatures)
 
 
@@ -74,6 +78,9 @@ class BestFitSequence:
         if not 0.0 <= config.heuristics.bestfit_late_fill <= 1.0:
             raise ValueError(f"heuristics.bestfit_late_fill must be a fraction of the box height in [0, 1], "
                              f"got {config.heuristics.bestfit_late_fill}")
+        if not 0.0 <= config.heuristics.bestfit_volume_exponent <= 1.0:
+            raise ValueError(f"heuristics.bestfit_volume_exponent must be in [0, 1], "
+                             f"got {config.heuristics.bestfit_volume_exponent}")
         if not 0.0 <= config.heuristics.bestfit_tolerance < math.inf:
             raise ValueError(
                 f"heuristics.bestfit_tolerance must be a fraction >= 0, got {config.heuristics.bestfit_tolerance}"
@@ -101,11 +108,15 @@ class BestFitSequence:
         return heuristics.bestfit_candidates
 
     def fit_ratio(self, box_heightmap: np.ndarray, instance: ObjectInstance) -> float:
-        """Added volume of HM's placement over the object's volume; inf where it has no legal placement."""
+        """1 + voids of HM's placement per unit of volume**p (p = 1: added / volume); inf with no legal placement."""
         if instance.instance_id not in self._heightmaps:
             self._heightmaps[instance.instance_id] = instance_heightmaps(instance, self._config)
         choice = self._placement.choose(box_heightmap, self._heightmaps[instance.instance_id])
         if choice is None:
             return math.inf
         added = added_volume(box_heightmap, choice, self._config.box.pixel_size)
-        return added / max(instance.volume, 1e-9)
+        volume = max(instance.volume, 1e-9)
+        exponent = self._config.heuristics.bestfit_volume_exponent
+        if exponent == 1.0:
+            return added / volume
+        return 1.0 + (added - volume) / (volume**exponent * VOLUME_REF ** (1.0 - exponent))
