@@ -135,6 +135,9 @@ def test_rescoring_labels_applies_the_tolerance_to_the_stored_ratios():
     scores = rescore.rescored(arrays, models, 0.1)
     assert np.argmax(scores[0]) == 1  # b ties with a within 10 % and has twice the volume
     assert scores[0, 2] == pytest.approx(-1.30) and scores[0, 3] == -np.inf
+    absolute = rescore.rescored(arrays, models, 0.0, exponent=0.0, candidates=2)  # absolute voids, 2 slots
+    assert absolute[0, 0] == pytest.approx(-1.0) and absolute[0, 1] == pytest.approx(-(1 + 0.08 * 2))
+    assert np.all(absolute[0, 2:] == -np.inf)  # outside the first 2 slots: not scored
 
 
 def test_a_negative_tolerance_is_refused():

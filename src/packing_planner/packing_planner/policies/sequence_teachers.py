@@ -40,6 +40,15 @@ def added_volume(box_heightmap: np.ndarray, choice: PlacementChoice, pixel_size:
 
 
 VOLUME_REF = 1e-3  # m^3 (1 L): volume**p is scaled by VOLUME_REF**(1-p), so ratios stay near 1 for any p
+
+
+def weighted_ratio(ratio: float, volume: float, exponent: float) -> float:
+    """A fit ratio (added volume / volume) as 1 + voids / (volume**p VOLUME_REF**(1-p)); p = 1 leaves it."""
+    if exponent == 1.0 or not math.isfinite(ratio):
+        return ratio
+    return 1.0 + (ratio - 1.0) * (volume / VOLUME_REF) ** (1.0 - exponent)
+
+
 TIE_BONUS = 0.1  # score added to the tied ratios, in proportion to mesh volume (two manager temperatures)
 
 
@@ -116,7 +125,4 @@ class BestFitSequence:
             return math.inf
         added = added_volume(box_heightmap, choice, self._config.box.pixel_size)
         volume = max(instance.volume, 1e-9)
-        exponent = self._config.heuristics.bestfit_volume_exponent
-        if exponent == 1.0:
-            return added / volume
-        return 1.0 + (added - volume) / (volume**exponent * VOLUME_REF ** (1.0 - exponent))
+        return weighted_ratio(added / volume, volume, self._config.heuristics.bestfit_volume_exponent)
