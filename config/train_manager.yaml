@@ -7,6 +7,7 @@ seed: 0
 width: 16                   # ResNet-18 base width (16-32-64-128)
 factor: 4                   # working resolution = box resolution / factor (50 x 50)
 temperature: 0.05           # softness of the teacher's distribution (its scores: minus a volume ratio)
+fit_exponent: 1.0           # fit maps as the teacher's heuristics.bestfit_volume_exponent (1: added / volume)
 learning_rate: 0.001        # Adam
 batch_states: 16
 steps: 3000

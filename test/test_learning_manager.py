@@ -100,12 +100,16 @@ def test_a_manager_run_can_start_from_a_trained_manager(labelled, tiny_checkpoin
     models, labels, _ = labelled
     settings = dict(labels=str(labels), width=4, batch_states=4, log_every=1, validation_cases=1,
                     validation_episodes=0, learning_rate=0.0)  # no learning: the weights stay the initial ones
-    train_manager(TrainManagerConfig(out=str(tmp_path / "fine"), steps=1, init=str(tiny_checkpoint), **settings),
-                  CONFIG, models, progress=False)
+    train_manager(TrainManagerConfig(out=str(tmp_path / "fine"), steps=1, init=str(tiny_checkpoint),
+                                     fit_exponent=0.5, **settings), CONFIG, models, progress=False)
     start = torch.load(tiny_checkpoint, weights_only=False)["model"]
     after = torch.load(tmp_path / "fine" / CHECKPOINT_NAME, weights_only=False)["model"]
     floats = [name for name in start if start[name].is_floating_point() and "running" not in name]
     assert floats and all(torch.equal(start[name], after[name]) for name in floats)
+    from packing_planner.learning.learned_sequence import load_manager
+
+    assert load_manager(tiny_checkpoint).fit_exponent == 1.0  # fine-tuned to other fit maps, it plans with them
+    assert load_manager(tmp_path / "fine" / "manager.pt").fit_exponent == 0.5
     with pytest.raises(ValueError, match="width 4 at factor 4; this run asks for width 8"):
         train_manager(TrainManagerConfig(out=str(tmp_path / "wide"), steps=1, init=str(tiny_checkpoint),
                                          **dict(settings, width=8)), CONFIG, models, progress=False)

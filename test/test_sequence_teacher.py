@@ -160,6 +160,11 @@ def test_the_fit_map_reads_one_for_a_cuboid_on_the_floor_and_more_over_a_hole(mo
     straddle = fit_map(step, *_surfaces(views), CONFIG.box, 4)
     # centred on the step: a void 5 cm deep under half of the 8 cm cube's footprint
     assert straddle[25, 25] * FIT_CLIP == pytest.approx(1 + 0.5 * 0.05 / 0.08, rel=0.01)
+    absolute = fit_map(step, *_surfaces(views), CONFIG.box, 4, exponent=0.0)  # the teacher's weighted_ratio
+    voids = 0.5 * 0.05 / 0.08 * 0.08**3 / 1e-3  # the same void per unit of 1 L
+    assert absolute[25, 25] * FIT_CLIP == pytest.approx(1 + voids, rel=0.02)
+    assert np.allclose(fit_map(empty, *_surfaces(views), CONFIG.box, 4, exponent=0.0)[legal] * FIT_CLIP, 1.0,
+                       atol=0.02)
 
 
 def _surfaces(views):

@@ -37,6 +37,7 @@ class LoadedManager:
     bf16: bool
     path: Path
     resolution: int = 200  # box heightmap pixels a side it was trained at
+    fit_exponent: float = 1.0  # volume exponent of its fit maps (as heuristics.bestfit_volume_exponent)
 
     def factor_at(self, resolution: int) -> int:
         """The pooling factor that gives the trained working resolution at another box resolution."""
@@ -69,7 +70,8 @@ def load_manager(path: Path) -> LoadedManager:
                               f"{train['width']}: {str(err).splitlines()[0]}") from err
     bf16 = bf16_supported()
     net = net.eval().to(memory_format=torch.channels_last) if bf16 else net.eval()
-    return LoadedManager(net, int(train["factor"]), bf16, Path(path), int(saved.get("box_resolution", 200)))
+    return LoadedManager(net, int(train["factor"]), bf16, Path(path), int(saved.get("box_resolution", 200)),
+                         float(train.get("fit_exponent", 1.0)))
 
 
 def load_initial_manager(init: str) -> LoadedManager:
@@ -105,7 +107,7 @@ class LearnedSequence:
         for instance, views in slots:
             if instance.instance_id not in self._objects:
                 self._objects[instance.instance_id] = view_planes(views, box, factor)
-            state = state_planes(box_heightmap, views, box, factor)
+            state = state_planes(box_heightmap, views, box, factor, self.manager.fit_exponent)
             planes.append(assemble(state, self._objects[instance.instance_id]))
         tensor = torch.from_numpy(np.stack(planes)[None])
         rank = torch.from_numpy(slot_ranks(len(slots), self._config.top_k)[None])

@@ -58,8 +58,9 @@ class LabelledSequenceStates(ShardStates):
     KIND = "manager"
 
     def __init__(self, paths: Sequence[Path], config: PackingConfig, models: Sequence[ObjectModel], factor: int,
-                 temperature: float) -> None:
+                 temperature: float, fit_exponent: float = 1.0) -> None:
         self._views: dict[tuple[str, float], tuple[np.ndarray, np.ndarray]] = {}
+        self.fit_exponent = fit_exponent  # of the fit maps (manager_inputs.fit_map)
         super().__init__(paths, config, models, factor, temperature)
 
     def sample(self, index: int) -> ManagerSample:
@@ -86,7 +87,7 @@ class LabelledSequenceStates(ShardStates):
         planes = None
         for k in np.flatnonzero(valid):
             views, objects = self._object(str(names[k]), float(scales[k]))
-            state = state_planes(box_heightmap, views, box, self.factor).astype(np.float16)
+            state = state_planes(box_heightmap, views, box, self.factor, self.fit_exponent).astype(np.float16)
             if planes is None:
                 planes = np.zeros((slots, len(CHANNELS), *state.shape[1:]), np.float16)
             planes[k] = assemble(state, objects)

@@ -7,8 +7,9 @@ the box's size at the box's pixel size, so sizes compare, and two "fit" maps:
 for the stable pose as it is and turned a quarter about z, the volume a
 placement with its footprint centre at each cell would add under the box
 heightmap (Eq. 1's landing height, then the object's top surface) per unit of
-the object's own volume, clipped to [0, FIT_CLIP] and divided by it, 1 where
-the placement is illegal. That is the bestfit teacher's quantity for two of the
+the object's own volume (with a fit exponent p < 1, the bestfit teacher's
+voids per unit of volume**p: sequence_teachers.weighted_ratio), clipped to
+[0, FIT_CLIP] and divided by it, 1 where the placement is illegal. That is the bestfit teacher's quantity for two of the
 orientations, cheaply at coarse resolution (the worker's landing-height channel
 plays the same part). Heights are divided by the box height: every plane lies
 in [0, 1].
@@ -23,6 +24,7 @@ from packing_sim.config import BoxSpec
 from packing_planner.geometry.box_heightmap import downsample_max
 from packing_planner.geometry.landing import landing_height_map, legal_mask
 from packing_planner.learning.student_inputs import canvas, working_shape
+from packing_planner.policies.sequence_teachers import VOLUME_REF
 
 CHANNELS = ("box", "front", "rear", "left", "right", "top", "bottom", "fit", "fit_turned")
 FIT_CHANNELS = (CHANNELS.index("fit"), CHANNELS.index("fit_turned"))
@@ -53,8 +55,9 @@ def _block_min(image: np.ndarray, factor: int) -> np.ndarray:
 
 
 def fit_map(box_heightmap: np.ndarray, top: np.ndarray, bottom: np.ndarray, height: float, box: BoxSpec,
-            factor: int) -> np.ndarray:
-    """float32 working_shape: added volume / object volume per footprint-centre cell, /FIT_CLIP; 1 if illegal."""
+            factor: int, exponent: float = 1.0) -> np.ndarray:
+    """float32 working_shape: added volume / object volume per footprint-centre cell (weighted as
+    bestfit's ratio with volume exponent `exponent`), /FIT_CLIP; 1 if illegal."""
     coarse_box = _pooled(box_heightmap[None], factor)[0]
     coarse_top, coarse_bottom = downsample_max(top, factor), _block_min(bottom, factor)
     footprint = np.isfinite(coarse_bottom)
@@ -72,6 +75,8 @@ def fit_map(box_heightmap: np.ndarray, top: np.ndarray, bottom: np.ndarray, heig
     added = area * landing[window] + float(coarse_top[footprint].sum()) - under
     volume = max(float(np.sum(top - np.where(np.isfinite(bottom), bottom, top))), 1e-9)  # in box pixels
     ratio = added * factor**2 / volume
+    if exponent != 1.0:  # sequence_teachers.weighted_ratio, per cell
+        ratio = 1.0 + (ratio - 1.0) * np.float32((volume * box.pixel_size**2 / VOLUME_REF) ** (1.0 - exponent))
     fit[window] = np.where(legal[window], np.clip(ratio, 0.0, FIT_CLIP) / FIT_CLIP, 1.0)
     return fit
 
@@ -93,10 +98,12 @@ def view_planes(views: np.ndarray, box: BoxSpec, factor: int) -> np.ndarray:
     return np.clip(_pooled(centred, factor) / np.float32(box.height), 0.0, 1.0)
 
 
-def state_planes(box_heightmap: np.ndarray, views: np.ndarray, box: BoxSpec, factor: int) -> np.ndarray:
+def state_planes(box_heightmap: np.ndarray, views: np.ndarray, box: BoxSpec, factor: int,
+                 fit_exponent: float = 1.0) -> np.ndarray:
     """float32 (3, *working_shape): the box plane and the two fit maps, which change with the box."""
     top, bottom, height = _stable_pose_surfaces(views)
-    fits = [fit_map(box_heightmap, t, b, height, box, factor) for t, b in ((top, bottom), (top.T, bottom.T))]
+    fits = [fit_map(box_heightmap, t, b, height, box, factor, fit_exponent)
+            for t, b in ((top, bottom), (top.T, bottom.T))]
     box_plane = np.clip(_pooled(box_heightmap[None], factor)[0] / np.float32(box.height), 0.0, 1.0)
     return np.stack([box_plane, *fits]).astype(np.float32)
 

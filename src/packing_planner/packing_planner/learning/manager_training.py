@@ -65,6 +65,7 @@ class TrainManagerConfig:
     width: int = 16  # ResNet-18 base width (16-32-64-128)
     factor: int = 4  # working resolution = box resolution / factor (50 x 50 at 200)
     temperature: float = 0.05  # softness of the teacher's distribution (its scores: minus a volume ratio)
+    fit_exponent: float = 1.0  # the fit maps' volume exponent: the teacher's heuristics.bestfit_volume_exponent
     learning_rate: float = 1e-3
     batch_states: int = 16
     steps: int = 3000
@@ -130,9 +131,9 @@ class _ValidationEpisodes:
                               progress=False) for i in range(train.validation_episodes)]
         return cls(config, cases)
 
-    def run(self, net: ManagerNet, factor: int) -> tuple[float, float]:
+    def run(self, net: ManagerNet, factor: int, fit_exponent: float) -> tuple[float, float]:
         """Mean (objects packed, J) over the cases."""
-        manager = LoadedManager(net, factor, False, Path("(training)"), self.config.box.resolution)
+        manager = LoadedManager(net, factor, False, Path("(training)"), self.config.box.resolution, fit_exponent)
         simulator = PackingSimulator(self.config.box, self.config.sim)
         packed, objective = [], []
         try:
@@ -160,7 +161,8 @@ def train_manager(
     """
     out = Path(train.out)
     out.mkdir(parents=True, exist_ok=True)
-    states = LabelledSequenceStates(shard_paths(train.labels), config, models, train.factor, train.temperature)
+    states = LabelledSequenceStates(shard_paths(train.labels), config, models, train.factor, train.temperature,
+                                    train.fit_exponent)
     train_ids, validation_ids = split_states(states, train.validation_cases)
     episodes = _ValidationEpisodes.prepare(train, config, models) if train.validation_episodes > 0 else None
     torch.manual_seed(train.seed)
@@ -217,6 +219,6 @@ def _log_row(net: ManagerNet, states: LabelledSequenceStates, validation: list[i
     net.eval()
     samples = [states.sample(i) for i in validation]
     validation_loss, agree = evaluate(net, samples) if samples else (float("nan"), float("nan"))
-    objects, objective = episodes.run(net, train.factor) if episodes is not None else (None, None)
+    objects, objective = episodes.run(net, train.factor, train.fit_exponent) if episodes is not None else (None, None)
     return {"step": step, "train_loss": loss, "validation_loss": validation_loss, "validation_agreement": agree,
             "validation_objects": objects, "validation_objective": objective, "seconds": seconds}

@@ -212,6 +212,7 @@ class _Learners:
     manager: QLearner | None = None
     manager_factor: int = 4
     manager_resolution: int = 200
+    manager_fit_exponent: float = 1.0
 
     def policies(self, config: PackingConfig, epsilon: float, rng: np.random.Generator, bf16: bool) -> tuple:
         """(sequence, placement) of a rollout (epsilon > 0) or a validation episode (epsilon 0)."""
@@ -220,7 +221,7 @@ class _Learners:
         if self.manager is None:
             return BoundingBoxSequence(), placement
         manager = LoadedManager(self.manager.net, self.manager_factor, bf16, Path("(training)"),
-                                self.manager_resolution)
+                                self.manager_resolution, self.manager_fit_exponent)
         return ExploringSequence(config, manager, epsilon, rng), placement
 
     def state(self) -> dict[str, Any]:
@@ -244,6 +245,7 @@ def _initial_learners(train: TrainQConfig, bf16: bool) -> _Learners:
         loaded = load_initial_manager(train.manager_init)
         learners.manager = QLearner(_fast(loaded.net, bf16), slot_scores, train.learning_rate)
         learners.manager_factor, learners.manager_resolution = loaded.factor, loaded.resolution
+        learners.manager_fit_exponent = loaded.fit_exponent
     return learners
 
 
@@ -308,7 +310,8 @@ def train_q(train: TrainQConfig, config: PackingConfig, models: Sequence[ObjectM
         torch.set_rng_state(saved["torch_rng"])
         episode, rows = int(saved["episode"]), saved["log"]
     worker_buffer = ReplayBuffer(LabelledStates([], config, models, learners.factor, 1.0), train.replay_episodes)
-    manager_buffer = (ReplayBuffer(LabelledSequenceStates([], config, models, learners.manager_factor, 1.0),
+    manager_buffer = (ReplayBuffer(LabelledSequenceStates([], config, models, learners.manager_factor, 1.0,
+                                                          learners.manager_fit_exponent),
                                    train.replay_episodes) if learners.manager else None)
     for e in range(max(0, episode - train.replay_episodes), episode):
         worker_buffer.add(e, out / "episodes" / f"worker{e:05d}.npz")
@@ -386,7 +389,7 @@ def _save(out: Path, train: TrainQConfig, learners: _Learners, rng: np.random.Ge
                                         "episode": episode, "log": rows})
     if learners.manager is not None:
         manager_config = {"width": learners.manager.net.stem[0].out_channels, "factor": learners.manager_factor,
-                          "q_learning": asdict(train)}
+                          "fit_exponent": learners.manager_fit_exponent, "q_learning": asdict(train)}
         save_checkpoint(out / "manager.pt", {"model": half_precision(learners.manager.net.state_dict()),
                                              "train_config": manager_config, "channels": MANAGER_CHANNELS,
                                              "role": "manager", "box_resolution": config.box.resolution,
