@@ -24,7 +24,7 @@ from packing_sim.config import BoxSpec
 from packing_planner.geometry.box_heightmap import downsample_max
 from packing_planner.geometry.landing import landing_height_map, legal_mask
 from packing_planner.learning.student_inputs import canvas, working_shape
-from packing_planner.policies.sequence_teachers import VOLUME_REF
+from packing_planner.policies.sequence_teachers import weighted_ratio
 
 CHANNELS = ("box", "front", "rear", "left", "right", "top", "bottom", "fit", "fit_turned")
 FIT_CHANNELS = (CHANNELS.index("fit"), CHANNELS.index("fit_turned"))
@@ -74,9 +74,7 @@ def fit_map(box_heightmap: np.ndarray, top: np.ndarray, bottom: np.ndarray, heig
     area = float(footprint.sum())
     added = area * landing[window] + float(coarse_top[footprint].sum()) - under
     volume = max(float(np.sum(top - np.where(np.isfinite(bottom), bottom, top))), 1e-9)  # in box pixels
-    ratio = added * factor**2 / volume
-    if exponent != 1.0:  # sequence_teachers.weighted_ratio, per cell
-        ratio = 1.0 + (ratio - 1.0) * np.float32((volume * box.pixel_size**2 / VOLUME_REF) ** (1.0 - exponent))
+    ratio = weighted_ratio(added * factor**2 / volume, volume * box.pixel_size**2, exponent)
     fit[window] = np.where(legal[window], np.clip(ratio, 0.0, FIT_CLIP) / FIT_CLIP, 1.0)
     return fit
 

@@ -42,9 +42,10 @@ def added_volume(box_heightmap: np.ndarray, choice: PlacementChoice, pixel_size:
 VOLUME_REF = 1e-3  # m^3 (1 L): volume**p is scaled by VOLUME_REF**(1-p), so ratios stay near 1 for any p
 
 
-def weighted_ratio(ratio: float, volume: float, exponent: float) -> float:
-    """A fit ratio (added volume / volume) as 1 + voids / (volume**p VOLUME_REF**(1-p)); p = 1 leaves it."""
-    if exponent == 1.0 or not math.isfinite(ratio):
+def weighted_ratio(ratio: float | np.ndarray, volume: float, exponent: float) -> float | np.ndarray:
+    """A fit ratio (added volume / volume, or an array of them) as 1 + voids / (volume**p VOLUME_REF**(1-p));
+    p = 1 leaves it; an infinite ratio (no legal placement) stays infinite."""
+    if exponent == 1.0:
         return ratio
     return 1.0 + (ratio - 1.0) * (volume / VOLUME_REF) ** (1.0 - exponent)
 
