@@ -9,8 +9,9 @@ placement with its footprint centre at each cell would add under the box
 heightmap (Eq. 1's landing height, then the object's top surface) per unit of
 the object's own volume (with a fit exponent p < 1, the bestfit teacher's
 voids per unit of volume**p: sequence_teachers.weighted_ratio), clipped to
-[0, FIT_CLIP] and divided by it, 1 where the placement is illegal. That is the bestfit teacher's quantity for two of the
-orientations, cheaply at coarse resolution (the worker's landing-height channel
+[0, FIT_CLIP] and divided by it, 1 where the placement is illegal. That is
+the bestfit teacher's quantity for two of the orientations, cheaply at
+coarse resolution (the worker's landing-height channel
 plays the same part). Heights are divided by the box height: every plane lies
 in [0, 1].
 """

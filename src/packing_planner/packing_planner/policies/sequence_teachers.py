@@ -5,16 +5,17 @@ largest bounding-box volume (`heuristics.bestfit_late_candidates` once the
 mean box height reaches `bestfit_late_fill` of the box's, if that is set),
 pack first the one whose best HM placement adds the least volume under the
 box heightmap per unit of its own (mesh) volume: an object that fills a hole
-scores near 1, one that leaves voids under or beside it more. With `heuristics.bestfit_tolerance` t > 0, every ratio within
-a fraction t of the best one counts as the best, and of those the object with
-the largest mesh volume goes first (so near-ties go to the object that fills
-more of the box, not to the smallest one that fits a hole as well). The others
-follow in bounding-box order. With `heuristics.bestfit_volume_exponent` p < 1
-the voids are measured per unit of volume**p instead (1 + voids / (V**p
+scores near 1, one that leaves voids under or beside it more. With
+`heuristics.bestfit_tolerance` t > 0, every ratio within a fraction t of the
+best one counts as the best, and of those the object with the largest mesh
+volume goes first (so near-ties go to the object that fills more of the box,
+not to the smallest one that fits a hole as well). The others follow in
+bounding-box order. With `heuristics.bestfit_volume_exponent` p < 1 the voids
+are measured per unit of volume**p instead (1 + voids / (V**p
 VOLUME_REF**(1-p)); p = 1 is the ratio, p = 0 absolute voids), which favours
-smaller objects more. It costs one HM
-search per scored object, and needs nothing but the heightmaps (no physics),
-so a network can learn it from cheap labels. `scores` keeps the last ranking's
+smaller objects more. It costs one HM search per scored object, and needs
+nothing but the heightmaps (no physics), so a network can learn it from
+cheap labels. `scores` keeps the last ranking's
 teacher scores (minus the ratio, higher is better) for the labeller.
 """
 from __future__ import annotations
