@@ -57,6 +57,8 @@ class PlanInFlight:
             self.first_placement.set()
 
         self.subscription = suite.session.subscribe("/packing/planned_placements", echo)
+        # placements are volatile: a call sent before discovery matched the publisher loses them
+        wait_until(lambda: self.subscription.get_publisher_count() > 0)
         suite.session.wait_for_service(PlanPacking, "/plan_packing", timeout=30.0)
         self.future = suite.session.client(PlanPacking, "/plan_packing").call_async(request)
         self.future.add_done_callback(lambda _: self.answered.set())
