@@ -31,7 +31,7 @@ from __future__ import annotations
 
 import copy
 import time
-from dataclasses import asdict, dataclass, field
+from dataclasses import asdict, dataclass, field, replace
 from pathlib import Path
 from typing import Any, Callable, Sequence
 
@@ -210,9 +210,7 @@ class _Learners:
     factor: int  # the worker's working resolution = box resolution / factor
     candidates: int
     manager: QLearner | None = None
-    manager_factor: int = 4
-    manager_resolution: int = 200
-    manager_fit_exponent: float = 1.0
+    manager_settings: LoadedManager | None = None  # the manager checkpoint it started from: factor, resolution, fit maps
 
     def policies(self, config: PackingConfig, epsilon: float, rng: np.random.Generator, bf16: bool) -> tuple:
         """(sequence, placement) of a rollout (epsilon > 0) or a validation episode (epsilon 0)."""
@@ -220,8 +218,7 @@ class _Learners:
         placement = ExploringPlacement(config, worker, epsilon, rng)
         if self.manager is None:
             return BoundingBoxSequence(), placement
-        manager = LoadedManager(self.manager.net, self.manager_factor, bf16, Path("(training)"),
-                                self.manager_resolution, self.manager_fit_exponent)
+        manager = replace(self.manager_settings, net=self.manager.net, bf16=bf16, path=Path("(training)"))
         return ExploringSequence(config, manager, epsilon, rng), placement
 
     def state(self) -> dict[str, Any]:
@@ -244,8 +241,7 @@ def _initial_learners(train: TrainQConfig, bf16: bool) -> _Learners:
     if train.manager_init:
         loaded = load_initial_manager(train.manager_init)
         learners.manager = QLearner(_fast(loaded.net, bf16), slot_scores, train.learning_rate)
-        learners.manager_factor, learners.manager_resolution = loaded.factor, loaded.resolution
-        learners.manager_fit_exponent = loaded.fit_exponent
+        learners.manager_settings = loaded
     return learners
 
 
@@ -310,8 +306,9 @@ def train_q(train: TrainQConfig, config: PackingConfig, models: Sequence[ObjectM
         torch.set_rng_state(saved["torch_rng"])
         episode, rows = int(saved["episode"]), saved["log"]
     worker_buffer = ReplayBuffer(LabelledStates([], config, models, learners.factor, 1.0), train.replay_episodes)
-    manager_buffer = (ReplayBuffer(LabelledSequenceStates([], config, models, learners.manager_factor, 1.0,
-                                                          learners.manager_fit_exponent),
+    settings = learners.manager_settings
+    manager_buffer = (ReplayBuffer(LabelledSequenceStates([], config, models, settings.factor, 1.0,
+                                                          settings.fit_exponent),
                                    train.replay_episodes) if learners.manager else None)
     for e in range(max(0, episode - train.replay_episodes), episode):
         worker_buffer.add(e, out / "episodes" / f"worker{e:05d}.npz")
@@ -388,8 +385,9 @@ def _save(out: Path, train: TrainQConfig, learners: _Learners, rng: np.random.Ge
                                         "train_config": worker_config, "channels": WORKER_CHANNELS,
                                         "episode": episode, "log": rows})
     if learners.manager is not None:
-        manager_config = {"width": learners.manager.net.stem[0].out_channels, "factor": learners.manager_factor,
-                          "fit_exponent": learners.manager_fit_exponent, "q_learning": asdict(train)}
+        settings = learners.manager_settings
+        manager_config = {"width": learners.manager.net.stem[0].out_channels, "factor": settings.factor,
+                          "fit_exponent": settings.fit_exponent, "q_learning": asdict(train)}
         save_checkpoint(out / "manager.pt", {"model": half_precision(learners.manager.net.state_dict()),
                                              "train_config": manager_config, "channels": MANAGER_CHANNELS,
                                              "role": "manager", "box_resolution": config.box.resolution,
