@@ -1,4 +1,6 @@
 """The learned manager: sequence-teacher labels, a tiny distillation that learns and resumes, `sp-hm`."""
+from pathlib import Path
+
 import numpy as np
 import pytest
 from conftest import box_models
@@ -115,6 +117,35 @@ def test_a_manager_run_can_start_from_a_trained_manager(labelled, tiny_checkpoin
                                          **dict(settings, width=8)), CONFIG, models, progress=False)
 
 
+def test_a_visiting_policy_packs_while_the_teacher_scores_the_states_it_reaches(labelled, tiny_checkpoint, tmp_path):
+    import json
+
+    from packing_planner.learning.labelling import Visitor, check_teacher
+    from packing_sim.mesh_cache import file_digest
+
+    models, labels, _ = labelled
+    own = np.load(shard_paths(labels)[0])
+    randomly = run_labelling(CONFIG, models, "all", cases=3, items=6, seed=0, teacher="bestfit+hm", out=tmp_path,
+                             workers=1, progress=False, visitor=Visitor.resolve("random"))
+    visited = [np.load(path) for path in shard_paths(randomly["folder"])]
+    assert randomly["visit"] == "random" and randomly["folder"] != str(shard_paths(labels)[0].parent)
+    assert np.array_equal(visited[0]["score"][0], own["score"][0])  # the same first state, the teacher's scores
+    best = [np.argmax(np.where(np.isfinite(v["score"]), v["score"], -np.inf), axis=1) for v in visited]
+    assert any(np.any(v["chosen"] != b) for v, b in zip(visited, best))  # the visitor, not the teacher, packed
+    for v in visited:
+        assert np.all(np.isfinite(v["score"]).sum(axis=1) == np.minimum((v["object_name"] != "").sum(axis=1), 3))
+
+    learned = run_labelling(CONFIG, models, "all", cases=1, items=6, seed=0, teacher="bestfit+hm", out=tmp_path,
+                            workers=1, progress=False, visitor=Visitor.resolve("sp", tiny_checkpoint))
+    key = json.loads((Path(learned["folder"]) / "key.json").read_text())
+    assert key["visit"] == "sp" and key["visit_version"] == file_digest(tiny_checkpoint)[:12]
+    assert learned["states"] == 6  # six boxes always fit
+    with pytest.raises(ValueError, match="needs a sequence teacher"):
+        check_teacher("bbox+hm-settled", Visitor("random"))
+    with pytest.raises(ValueError, match="missing.pt not found"):
+        Visitor.resolve("sp", tmp_path / "missing.pt")
+
+
 def test_sp_hm_plans_a_case_with_a_trained_checkpoint(labelled, tiny_checkpoint):
     from packing_planner.evaluation.planning import plan_case
     from packing_sim.case_spec import physics_ready
@@ -163,8 +194,6 @@ def test_the_k_ablation_runs_the_bbox_order_for_k0_and_the_manager_otherwise(lab
 
 
 def test_the_manager_keeps_its_working_resolution_at_other_box_resolutions():
-    from pathlib import Path
-
     from packing_planner.learning.learned_sequence import LoadedManager
 
     manager = LoadedManager(ManagerNet(9, width=4), factor=4, bf16=False, path=Path("x"), resolution=200)

@@ -198,14 +198,20 @@ def cmd_benchmark(args: argparse.Namespace) -> int:
 
 def cmd_label(args: argparse.Namespace) -> int:
     """Teacher-labelled states (placement or sequence) on training cases, as resumable shards."""
-    from packing_planner.learning.labelling import check_teacher, run_labelling
+    from packing_planner.learning.labelling import Visitor, check_teacher, run_labelling
 
     config = _config(args)
-    check_teacher(args.teacher)
+    visitor = Visitor.resolve(args.visit, args.manager_checkpoint) if args.visit else None
+    if args.manager_checkpoint and not args.visit:
+        raise ValueError("--manager-checkpoint is the visiting policy's (--visit sp); give --visit too")
+    check_teacher(args.teacher, visitor)
     _pool, models = _load(config, args)
     summary = run_labelling(config, models, args.set, args.cases, args.items, args.seed, args.teacher, args.out,
-                            workers=args.workers, backend=args.backend, ray_address=args.ray_address)
-    print(f"{summary['states']} labelled states from {summary['cases']} training cases in {summary['folder']}")
+                            workers=args.workers, backend=args.backend, ray_address=args.ray_address,
+                            visitor=visitor)
+    visited = f", states visited by {summary['visit']}" if summary["visit"] else ""
+    print(f"{summary['states']} labelled states from {summary['cases']} training cases{visited} in "
+          f"{summary['folder']}")
     return 0
 
 
@@ -449,6 +455,10 @@ def build_parser() -> argparse.ArgumentParser:
     p.add_argument("--teacher", default="bbox+hm-settled",
                    help="SEQUENCE+PLACEMENT: PLACEMENT hm-check/hm-settled (worker) or SEQUENCE bestfit (manager)")
     p.add_argument("--out", default="out/labels", metavar="DIR", help="shard folder; a rerun skips finished cases")
+    p.add_argument("--visit", metavar="SEQUENCE",
+                   help="a sequence policy (e.g. sp) that packs while the sequence teacher scores every state it "
+                        "reaches (DAgger's labels)")
+    p.add_argument("--manager-checkpoint", help="checkpoint of a learned --visit policy (default: the shipped one)")
     _add_backend(p)
     _add_common(p)
     p.set_defaults(func=cmd_label)

@@ -14,9 +14,15 @@ benchmark's test cases); every decision it makes becomes one labelled state.
   id: their views are recomputed when training), the teacher's score per slot
   (-inf where it scored none), the slot packed and the step's reward terms.
 
+With a visiting sequence policy (`visit`, e.g. a learned manager) the
+visitor chooses what is packed while the teacher scores every state it
+reaches: DAgger's labels, states the student visits with the teacher's
+scores (manager teachers only).
+
 Which kind a teacher writes follows from the teacher. One shard per case,
 OUT/<key>/case<NNNN>.npz, written atomically; the key hashes the config, the
-set's models, items, base seed and the teacher, so a rerun resumes and other
+set's models, items, base seed, the teacher and any visitor (with its
+checkpoint's digest), so a rerun resumes and other
 arguments never mix in.
 """
 from __future__ import annotations
@@ -33,7 +39,7 @@ import numpy as np
 from tqdm import tqdm
 
 from packing_msgs_py.plan import PackingPlan
-from packing_sim.mesh_cache import cache_key, write_json
+from packing_sim.mesh_cache import cache_key, file_digest, write_json
 from packing_sim.object_model import ObjectInstance, ObjectModel
 from packing_sim.parent_watch import exit_with_parent
 from packing_sim.simulator import PackingSimulator
@@ -42,7 +48,10 @@ from packing_planner.evaluation.cases import prepare_case
 from packing_planner.evaluation.episode import PolicyPlacer, StepAction, case_heightmaps, run_episode
 from packing_planner.evaluation.rewards import StepReward
 from packing_planner.evaluation.shards import shard_inputs
-from packing_planner.policies.methods import PLACEMENTS, SEQUENCES, make_method, method_parts
+from packing_planner.policies.base import SequencePolicy
+from packing_planner.policies.methods import (
+    PLACEMENTS, SEQUENCES, CheckpointError, make_method, method_parts, policy_factory,
+)
 from packing_planner.policies.state import PackingState
 from packing_planner.settings import PackingConfig
 
@@ -105,6 +114,53 @@ class SequenceRecorder:
         })
 
 
+@dataclass
+class VisitedSequence:
+    """Packs in the visitor's order while the teacher scores every state the visitor reaches (DAgger)."""
+
+    teacher: Any  # a sequence teacher: .scores of its last ranking
+    visitor: SequencePolicy
+
+    @property
+    def name(self) -> str:
+        return self.visitor.name
+
+    @property
+    def scores(self) -> dict[int, float]:
+        return self.teacher.scores
+
+    def rank(self, state: PackingState) -> list[ObjectInstance]:
+        self.teacher.rank(state)
+        return self.visitor.rank(state)
+
+
+@dataclass(frozen=True)
+class Visitor:
+    """A sequence policy that visits the states a manager teacher labels, and the checkpoint it loads."""
+
+    name: str
+    checkpoint: str | None = None
+
+    @classmethod
+    def resolve(cls, name: str, checkpoint: str | Path | None = None) -> Visitor:
+        """The visitor `name` with the checkpoint it would load (the shipped one by default); checks both."""
+        factory = policy_factory("sequence", SEQUENCES, name, checkpoint)
+        if factory.checkpoint is not None and not factory.checkpoint.is_file():
+            raise CheckpointError(f"visiting sequence policy {name!r}: checkpoint {factory.checkpoint} not found")
+        return cls(name, str(factory.checkpoint) if factory.checkpoint else None)
+
+    def key(self) -> dict[str, str]:
+        """What identifies this visitor in a shard key."""
+        return {"visit": self.name, **({"visit_version": file_digest(self.checkpoint)[:12]} if self.checkpoint else {})}
+
+    def sequence(self, teacher: Any, config: PackingConfig, seed: int) -> VisitedSequence:
+        """The visitor for one episode wrapped around the teacher's sequence policy."""
+        key = ("visitor", self)  # loaded once per worker process
+        if key not in _worker:
+            _worker[key] = policy_factory("sequence", SEQUENCES, self.name, self.checkpoint)
+        return VisitedSequence(teacher, _worker[key](config, seed))
+
+
 def teacher_role(teacher: str) -> str:
     """WORKER for a physics placement teacher, MANAGER for a sequence teacher; ValueError for anything else."""
     sequence, placement = method_parts(teacher)
@@ -118,17 +174,21 @@ def teacher_role(teacher: str) -> str:
                      f"(worker labels) or SEQUENCE in {sequences} (manager labels)")
 
 
-def check_teacher(teacher: str) -> None:
-    """Fail before any work when `teacher` keeps no scores a student can learn from."""
-    teacher_role(teacher)
+def check_teacher(teacher: str, visitor: Visitor | None = None) -> None:
+    """Fail before any work when `teacher` keeps no scores a student can learn from (or cannot score a visitor)."""
+    if teacher_role(teacher) != MANAGER and visitor is not None:
+        raise ValueError(f"a visiting sequence policy ({visitor.name!r}) needs a sequence teacher (manager labels); "
+                         f"{teacher!r} is a placement teacher")
 
 
 def label_inputs(config: PackingConfig, models: Sequence[ObjectModel], set_name: str, items: int, seed: int,
-                 teacher: str) -> dict[str, Any]:
+                 teacher: str, visitor: Visitor | None = None) -> dict[str, Any]:
     """What decides a shard's contents (hashed into the shard key)."""
     inputs = {**shard_inputs(config, models, set_name, items, seed), "teacher": teacher, "labels": LABEL_FORMAT}
     if teacher_role(teacher) == MANAGER:  # worker keys stay as they were
         inputs["role"] = MANAGER
+    if visitor is not None:
+        inputs |= visitor.key()
     return inputs
 
 
@@ -191,27 +251,31 @@ def _init_worker(config: PackingConfig) -> None:
     _worker["simulator"] = PackingSimulator(config.box, config.sim)
 
 
-def _label_case(case: list[ObjectInstance], case_seed: int, teacher: str, set_name: str, path: Path) -> int:
+def _label_case(case: list[ObjectInstance], case_seed: int, teacher: str, set_name: str, path: Path,
+                visitor: Visitor | None = None) -> int:
     """Pack one case with the teacher, recording its decisions into the shard at `path`; the state count."""
-    rows = _label_rows(case, case_seed, teacher, set_name)
+    rows = _label_rows(case, case_seed, teacher, set_name, visitor)
     write_shard(path, rows, case_seed)
     return len(rows)
 
 
 def _label_task(case: list[ObjectInstance], case_seed: int, teacher: str, set_name: str,
-                config: PackingConfig) -> list[dict[str, Any]]:
+                config: PackingConfig, visitor: Visitor | None = None) -> list[dict[str, Any]]:
     """A Ray task: one case's labelled rows (the driver writes the shard)."""
     if _worker.get("config") != config:
         _init_worker(config)
-    return _label_rows(case, case_seed, teacher, set_name)
+    return _label_rows(case, case_seed, teacher, set_name, visitor)
 
 
-def _label_rows(case: list[ObjectInstance], case_seed: int, teacher: str, set_name: str) -> list[dict[str, Any]]:
-    """Pack one case with the teacher in this worker's simulator; the recorded decisions."""
+def _label_rows(case: list[ObjectInstance], case_seed: int, teacher: str, set_name: str,
+                visitor: Visitor | None = None) -> list[dict[str, Any]]:
+    """Pack one case with the teacher (or the visitor, the teacher scoring) in this worker's simulator."""
     config: PackingConfig = _worker["config"]
     simulator: PackingSimulator = _worker["simulator"]
     heightmaps, _ = case_heightmaps(case, config)
     sequence, policy = make_method(teacher, config, seed=case_seed)
+    if visitor is not None:
+        sequence = visitor.sequence(sequence, config, case_seed)
     recorder = SequenceRecorder(sequence) if teacher_role(teacher) == MANAGER else WorkerRecorder()
     simulator.reset()
     placer = PolicyPlacer(policy, heightmaps, config.box.pixel_size, trials=simulator)
@@ -233,12 +297,14 @@ def run_labelling(
     progress: bool = True,
     backend: str = "local",
     ray_address: str | None = None,
+    visitor: Visitor | None = None,
 ) -> dict[str, Any]:
     """Label `cases` training cases (seeds seed..seed+cases-1 of the training stream); skips finished shards.
 
-    `backend` "ray": the cases are Ray tasks (see evaluation.ray_backend), their shards written here."""
-    check_teacher(teacher)
-    folder = shard_folder(out, label_inputs(config, models, set_name, items, seed, teacher))
+    `backend` "ray": the cases are Ray tasks (see evaluation.ray_backend), their shards written here.
+    `visitor`: a sequence policy that packs while the (sequence) teacher scores its states."""
+    check_teacher(teacher, visitor)
+    folder = shard_folder(out, label_inputs(config, models, set_name, items, seed, teacher, visitor))
     paths = {case: folder / f"case{case:04d}.npz" for case in range(cases)}
     pending = [case for case, path in paths.items() if not path.exists()]
     context = multiprocessing.get_context("spawn")  # never fork this process's threads (see evaluation.benchmark)
@@ -252,7 +318,7 @@ def run_labelling(
                 bar.update()
 
             jobs = {case: (prepare_case(config, models, items, seed + case, split="train", progress=False),
-                           seed + case, teacher, set_name, config) for case in pending}
+                           seed + case, teacher, set_name, config, visitor) for case in pending}
             map_on_ray(_label_task, jobs, finished, ray_address)
         elif pending:
             with ProcessPoolExecutor(max(1, min(workers, len(pending))), mp_context=context,
@@ -260,9 +326,11 @@ def run_labelling(
                 futures = []
                 for case in pending:  # prepared one at a time, so the workers start on the first at once
                     instances = prepare_case(config, models, items, seed + case, split="train", progress=False)
-                    futures.append(pool.submit(_label_case, instances, seed + case, teacher, set_name, paths[case]))
+                    futures.append(pool.submit(_label_case, instances, seed + case, teacher, set_name, paths[case],
+                                               visitor))
                 for future in as_completed(futures):
                     future.result()
                     bar.update()
     states = sum(int(np.load(path)["reward"].shape[0]) for path in paths.values())
-    return {"folder": str(folder), "cases": cases, "states": states, "teacher": teacher}
+    return {"folder": str(folder), "cases": cases, "states": states, "teacher": teacher,
+            "visit": visitor.name if visitor else None}
