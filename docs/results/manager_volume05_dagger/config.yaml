@@ -12,7 +12,7 @@ temperature: 0.05
 fit_exponent: 0.5
 learning_rate: 0.0005
 batch_states: 16
-steps: 1000
+steps: 800
 log_every: 100
 checkpoint_minutes: 5.0
 validation_cases: 6
