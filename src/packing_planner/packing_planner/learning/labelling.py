@@ -49,9 +49,7 @@ from packing_planner.evaluation.episode import PolicyPlacer, StepAction, case_he
 from packing_planner.evaluation.rewards import StepReward
 from packing_planner.evaluation.shards import shard_inputs
 from packing_planner.policies.base import SequencePolicy
-from packing_planner.policies.methods import (
-    PLACEMENTS, SEQUENCES, CheckpointError, make_method, method_parts, policy_factory,
-)
+from packing_planner.policies.methods import PLACEMENTS, SEQUENCES, make_method, method_parts, policy_factory
 from packing_planner.policies.state import PackingState
 from packing_planner.settings import PackingConfig
 
@@ -143,10 +141,9 @@ class Visitor:
 
     @classmethod
     def resolve(cls, name: str, checkpoint: str | Path | None = None) -> Visitor:
-        """The visitor `name` with the checkpoint it would load (the shipped one by default); checks both."""
+        """The visitor `name` with the checkpoint it would load (the shipped one by default), read once to check it."""
         factory = policy_factory("sequence", SEQUENCES, name, checkpoint)
-        if factory.checkpoint is not None and not factory.checkpoint.is_file():
-            raise CheckpointError(f"visiting sequence policy {name!r}: checkpoint {factory.checkpoint} not found")
+        factory.load()  # CheckpointError naming the file: missing, unreadable or not a manager
         return cls(name, str(factory.checkpoint) if factory.checkpoint else None)
 
     def key(self) -> dict[str, str]:
