@@ -79,16 +79,19 @@ def test_a_sweep_completes_when_a_ray_worker_is_killed(ray_instance, models, tmp
     assert without_timings(result) == expected
 
 
-def test_ray_labelling_writes_the_shards_of_local_processes(ray_instance, models, tmp_path):
+@pytest.mark.parametrize("teacher, visit", [("bbox+hm-check", None), ("bestfit+hm", "random")],
+                         ids=["worker-labels", "visited-manager-labels"])
+def test_ray_labelling_writes_the_shards_of_local_processes(ray_instance, models, tmp_path, teacher, visit):
     import numpy as np
 
-    from packing_planner.learning.labelling import run_labelling
+    from packing_planner.learning.labelling import Visitor, run_labelling
 
     config = PackingConfig()
-    local = run_labelling(config, models, "all", cases=2, items=5, seed=1, teacher="bbox+hm-check",
-                          out=tmp_path / "local", workers=1, progress=False)
-    on_ray = run_labelling(config, models, "all", cases=2, items=5, seed=1, teacher="bbox+hm-check",
-                           out=tmp_path / "ray", progress=False, backend="ray")
+    visitor = Visitor.resolve(visit) if visit else None
+    local = run_labelling(config, models, "all", cases=2, items=5, seed=1, teacher=teacher,
+                          out=tmp_path / "local", workers=1, progress=False, visitor=visitor)
+    on_ray = run_labelling(config, models, "all", cases=2, items=5, seed=1, teacher=teacher,
+                           out=tmp_path / "ray", progress=False, backend="ray", visitor=visitor)
     assert on_ray["states"] == local["states"] > 0
     for case in range(2):
         name = f"case{case:04d}.npz"

@@ -55,7 +55,8 @@ from packing_planner.settings import PackingConfig
 
 LABEL_FORMAT = 1  # bump when a shard's arrays change
 WORKER, MANAGER = "worker", "manager"
-_worker: dict[str, Any] = {}
+_worker: dict[str, Any] = {}  # this worker process's config and simulator
+_visitor_factories: dict[Visitor, Any] = {}  # this worker process's visitor policies, each loaded once
 
 
 @dataclass
@@ -152,10 +153,9 @@ class Visitor:
 
     def sequence(self, teacher: Any, config: PackingConfig, seed: int) -> VisitedSequence:
         """The visitor for one episode wrapped around the teacher's sequence policy."""
-        key = ("visitor", self)  # loaded once per worker process
-        if key not in _worker:
-            _worker[key] = policy_factory("sequence", SEQUENCES, self.name, self.checkpoint)
-        return VisitedSequence(teacher, _worker[key](config, seed))
+        if self not in _visitor_factories:
+            _visitor_factories[self] = policy_factory("sequence", SEQUENCES, self.name, self.checkpoint)
+        return VisitedSequence(teacher, _visitor_factories[self](config, seed))
 
 
 def teacher_role(teacher: str) -> str:
