@@ -61,3 +61,16 @@ def test_labels_of_the_other_kind_are_refused_naming_the_shard(boxes, tmp_path):
     with pytest.raises(LabelDataError, match=r"case0000.npz holds worker labels, not manager labels"):
         LabelledSequenceStates(worker_shards, CONFIG, boxes, 4, 0.05)
     assert len(LabelledStates(worker_shards, CONFIG, boxes, 2, 0.002)) == 3
+
+
+def test_the_physics_sequence_teacher_labels_in_the_simulator_and_packs_its_best_scored_object(boxes, tmp_path):
+    from packing_planner.learning.label_shards import shard_paths
+    from packing_planner.policies.methods import SEQUENCES, node_sequences
+
+    assert "bestfit-check" in SEQUENCES and "bestfit-check" not in node_sequences()
+    check_teacher("bestfit-check+hm")  # a sequence teacher: manager labels
+    summary = run_labelling(CONFIG, boxes, "all", cases=1, items=4, seed=5, teacher="bestfit-check+hm",
+                            out=tmp_path, workers=1, progress=False)
+    data = np.load(shard_paths(summary["folder"])[0])
+    assert summary["states"] == len(data["chosen"]) > 0
+    assert np.array_equal(np.argmax(data["score"], axis=1), data["chosen"])  # what it packed is its best

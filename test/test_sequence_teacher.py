@@ -171,3 +171,84 @@ def _surfaces(views):
     from packing_planner.learning.manager_inputs import _stable_pose_surfaces
 
     return _stable_pose_surfaces(views)
+
+
+class ScriptedTrials:
+    """PlacementTrials whose verdict is scripted per object; records the objects tried."""
+
+    def __init__(self, stable_ids):
+        self.stable_ids, self.tried = set(stable_ids), []
+
+    def try_place(self, instance, position, quaternion):
+        from packing_sim.simulator import PlacementOutcome
+
+        self.tried.append(instance.instance_id)
+        stable = instance.instance_id in self.stable_ids
+        return PlacementOutcome(np.asarray(position), np.asarray(quaternion), 0.0, 0.0, stable, True, 0.0), None
+
+
+def three_cubes(model_factory):
+    cube = cube_instance(model_factory, 0, (0.1, 0.1, 0.1))  # fits the hole: bestfit's first
+    plate = cube_instance(model_factory, 1, (0.2, 0.2, 0.02))
+    bar = cube_instance(model_factory, 2, (0.3, 0.05, 0.05))
+    return (cube, plate, bar)
+
+
+def checked_teacher(checks):
+    from packing_planner.policies.sequence_teachers import CheckedBestFitSequence
+
+    return CheckedBestFitSequence(PackingConfig(heuristics=HeuristicConfig(bestfit_candidates=3,
+                                                                           bestfit_checks=checks)))
+
+
+def test_bestfit_check_packs_first_the_best_fit_that_settles_stable(model_factory):
+    from packing_planner.policies.sequence_teachers import UNSTABLE_PENALTY
+
+    objects, state = three_cubes(model_factory), None
+    state = PackingState(hole_box(50, 0.1), objects, 0.0)
+    plain = BestFitSequence(PackingConfig(heuristics=HeuristicConfig(bestfit_candidates=3)))
+    order = [obj.instance_id for obj in plain.rank(state)]
+    assert order[0] == 0
+    teacher, trials = checked_teacher(3), ScriptedTrials(stable_ids={order[2]})
+    ranked = [obj.instance_id for obj in teacher.rank_with_trials(state, trials)]
+    assert trials.tried == order  # best score first, until one settles stable
+    assert ranked == [order[2], order[0], order[1]]  # the stable one first, the unstable ones after in score order
+    for key in order[:2]:
+        assert teacher.scores[key] == pytest.approx(plain.scores[key] - UNSTABLE_PENALTY)
+    assert max(teacher.scores, key=teacher.scores.get) == order[2]  # the labels' best is what was packed
+
+
+def test_bestfit_check_tries_at_most_its_checks_and_keeps_bestfit_when_none_is_stable(model_factory):
+    objects = three_cubes(model_factory)
+    state = PackingState(hole_box(50, 0.1), objects, 0.0)
+    plain = BestFitSequence(PackingConfig(heuristics=HeuristicConfig(bestfit_candidates=3)))
+    order = [obj.instance_id for obj in plain.rank(state)]
+    teacher, trials = checked_teacher(2), ScriptedTrials(stable_ids={order[2]})
+    ranked = [obj.instance_id for obj in teacher.rank_with_trials(state, trials)]
+    assert trials.tried == order[:2] and ranked == order and teacher.scores == plain.scores
+    with pytest.raises(TypeError, match="rank_with_trials"):
+        teacher.rank(state)
+    with pytest.raises(ValueError, match="bestfit_checks"):
+        checked_teacher(0)
+
+
+def test_an_episode_gives_a_physics_sequence_teacher_its_simulator_and_a_remote_one_a_clear_error(model_factory):
+    from packing_msgs_py.plan import PackingPlan
+
+    from packing_planner.evaluation.episode import PolicyPlacer, case_heightmaps, run_episode
+    from packing_planner.policies.placement import HeightmapMinimization
+
+    config = PackingConfig(heuristics=HeuristicConfig(bestfit_candidates=3))
+    objects = three_cubes(model_factory)
+    placement = HeightmapMinimization(config.box, config.heuristics)
+
+    class Remote:  # an EpisodeSimulator without try_place (a ROS client of sim_node)
+        def place(self, instance, position, quaternion):
+            raise AssertionError("not reached")
+
+        def scan_heightmap(self):
+            return np.zeros(config.box.shape, np.float32)
+
+    placer = PolicyPlacer(placement, case_heightmaps(objects, config)[0], config.box.pixel_size)
+    with pytest.raises(ValueError, match="in-process simulator"):
+        run_episode(objects, checked_teacher(3), placer, Remote(), config, PackingPlan("bestfit-check+hm", "", 0, 3))

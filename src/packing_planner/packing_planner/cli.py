@@ -20,10 +20,10 @@ from packing_sim.config import ConfigError
 from packing_planner.settings import PackingConfig, load_config
 from packing_planner.policies.methods import (
     BEST_HEURISTIC,
-    SEQUENCES,
     UnknownMethodError,
     method_factories,
     node_placements,
+    node_sequences,
 )
 
 LOG = logging.getLogger("packing")
@@ -338,7 +338,7 @@ def _add_ros_parsers(sub) -> None:
     p = sub.add_parser("bringup", help="start sim_node, worker_node and manager_node and supervise them")
     p.add_argument("--params", help="PackingConfig YAML for every node (default: built-in = config/packing.yaml)")
     p.add_argument("--placement-policy", choices=tuple(node_placements()))
-    p.add_argument("--sequence-policy", choices=tuple(SEQUENCES))
+    p.add_argument("--sequence-policy", choices=tuple(node_sequences()))
     p.add_argument("--call-timeout", type=float, help="s, the manager's per-call timeout (default 30)")
     p.add_argument("-p", "--param", action="append", default=[], metavar="NAME:=VALUE",
                    help="ROS parameter for every node, e.g. -p box.resolution:=100 (repeatable)")

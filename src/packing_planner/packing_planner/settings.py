@@ -68,6 +68,7 @@ class HeuristicConfig:
     bestfit_late_candidates: int = 0  # bestfit scores this many once the box is bestfit_late_fill full (0: never)
     bestfit_late_fill: float = 0.5  # mean box height over box height from which bestfit_late_candidates apply
     bestfit_volume_exponent: float = 1.0  # bestfit: voids per unit of volume**p (1: the ratio; 0: absolute voids)
+    bestfit_checks: int = 5  # bestfit-check tries this many best-scored objects' HM placements in the simulator
 
 
 @dataclass(frozen=True)

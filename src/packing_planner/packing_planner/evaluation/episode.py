@@ -41,6 +41,7 @@ from packing_planner.policies.base import (
     SequencePolicy,
     SequencePolicyError,
     TrialPlacementPolicy,
+    TrialSequencePolicy,
 )
 from packing_planner.policies.state import ObjectViewCache, PackingState
 
@@ -200,7 +201,7 @@ def _step(
     box = config.box
     start = time.perf_counter()
     remaining = list(state.remaining)
-    ranked = sequence.rank(state)
+    ranked = _rank(sequence, state, simulator)
     if not ranked:
         raise SequencePolicyError(
             f"sequence policy {sequence.name!r} ranked none of the {len(remaining)} remaining objects; "
@@ -235,6 +236,17 @@ def _step(
     if observer is not None:
         observer(state, StepAction(instance, decision), step_reward(state, next_state, config), next_state)
     return next_state
+
+
+def _rank(sequence: SequencePolicy | TrialSequencePolicy, state: PackingState,
+          simulator: EpisodeSimulator) -> list[ObjectInstance]:
+    """The sequence policy's ranking; one that checks objects in physics tries them in the episode's simulator."""
+    if not hasattr(sequence, "rank_with_trials"):
+        return sequence.rank(state)
+    if not hasattr(simulator, "try_place"):
+        raise ValueError(f"sequence policy {sequence.name!r} checks objects in physics: it needs the in-process "
+                         "simulator (packing plan or benchmark), not a remote one")
+    return sequence.rank_with_trials(state, simulator)
 
 
 def _execute(

@@ -93,6 +93,14 @@ class PlacementTrials(Protocol):
     ) -> tuple[PlacementOutcome, np.ndarray]: ...
 
 
+class TrialSequencePolicy(Protocol):
+    """A sequence policy that checks objects in the simulator (a teacher; in-process only)."""
+
+    name: str
+
+    def rank_with_trials(self, state: PackingState, trials: PlacementTrials) -> list[ObjectInstance]: ...
+
+
 class TrialPlacementPolicy(Protocol):
     """A placement policy that checks its candidates in the simulator (a teacher; in-process only)."""
 

@@ -28,7 +28,7 @@ from packing_planner.policies.placement import (
 )
 from packing_planner.policies.physics_teachers import CheckedHM, SettledHM
 from packing_planner.policies.sequence import BoundingBoxSequence, RandomSequence, VolumeSequence
-from packing_planner.policies.sequence_teachers import BestFitSequence
+from packing_planner.policies.sequence_teachers import BestFitSequence, CheckedBestFitSequence
 
 P = TypeVar("P")  # a SequencePolicy or a PlacementPolicy
 SHIPPED = Path(__file__).resolve().parent.parent / "checkpoints"  # trained checkpoints installed with the package
@@ -79,6 +79,8 @@ SEQUENCES: dict[str, PolicyKind[SequencePolicy]] = {
     "bbox": PolicyKind(lambda config, seed, model: BoundingBoxSequence()),
     "volume": PolicyKind(lambda config, seed, model: VolumeSequence()),
     "bestfit": PolicyKind(lambda config, seed, model: BestFitSequence(config), teacher=True),
+    "bestfit-check": PolicyKind(lambda config, seed, model: CheckedBestFitSequence(config), teacher=True,
+                                needs_simulator=True),
     "sp": PolicyKind(_learned("learned_sequence", "build_sequence"),
                      load=_learned("learned_sequence", "load_manager"), shipped=SHIPPED / "manager.pt"),
 }
@@ -101,6 +103,11 @@ PLACEMENTS: dict[str, PolicyKind[PlacementPolicy]] = {
 def node_placements() -> dict[str, PolicyKind[PlacementPolicy]]:
     """The placement policies the worker node serves: all but the physics teachers (they need the simulator)."""
     return {name: kind for name, kind in PLACEMENTS.items() if not kind.needs_simulator}
+
+
+def node_sequences() -> dict[str, PolicyKind[SequencePolicy]]:
+    """The sequence policies the manager node serves: all but the physics teachers (they need the simulator)."""
+    return {name: kind for name, kind in SEQUENCES.items() if not kind.needs_simulator}
 
 BEST_HEURISTIC = "volume+hm"  # the demo's and the nodes' default: the highest J without physics (README Results)
 

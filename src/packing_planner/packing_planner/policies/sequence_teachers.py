@@ -17,6 +17,15 @@ smaller objects more. It costs one HM search per scored object, and needs
 nothing but the heightmaps (no physics), so a network can learn it from
 cheap labels. `scores` keeps the last ranking's
 teacher scores (minus the ratio, higher is better) for the labeller.
+
+`bestfit-check`: bestfit whose `heuristics.bestfit_checks` best-scored objects
+have their best HM placement tried in the simulator (PackingSimulator.try_place:
+settle, scan, undo), best score first: the first one that settles stable goes
+first, and those tried before it that did not fall below every untried object
+(their score minus UNSTABLE_PENALTY). When none settles stable the bestfit
+ranking stands. Its score is about HM's placement, so it is exact with HM
+placement (`bestfit-check+hm`). It needs the in-process simulator, like the
+worker's physics teachers.
 """
 from __future__ import annotations
 
@@ -28,7 +37,8 @@ from packing_sim.object_model import ObjectInstance
 
 from packing_planner.geometry.box_heightmap import place_on_heightmap
 from packing_planner.geometry.object_heightmaps import OrientedHeightmaps, instance_heightmaps
-from packing_planner.policies.base import PlacementChoice
+from packing_planner.geometry.landing import placement_pose
+from packing_planner.policies.base import PlacementChoice, PlacementTrials
 from packing_planner.policies.placement import HeightmapMinimization
 from packing_planner.policies.state import PackingState, top_k_by_bbox
 from packing_planner.settings import PackingConfig
@@ -99,16 +109,20 @@ class BestFitSequence:
         self._config = config
         self._placement = HeightmapMinimization(config.box, config.heuristics)
         self._heightmaps: dict[int, list[OrientedHeightmaps]] = {}
+        self._choices: dict[int, PlacementChoice] = {}  # instance id -> HM's placement in the last ranking
         self.scores: dict[int, float] = {}  # instance id -> teacher score of the last ranking (-inf: no room)
 
     def rank(self, state: PackingState) -> list[ObjectInstance]:
         ordered = top_k_by_bbox(state.remaining, None)
         scored = ordered[: self.candidates(state.box_heightmap)]
+        self._choices = {}
         ratios = {obj.instance_id: self.fit_ratio(state.box_heightmap, obj) for obj in scored}
         self.scores = tied_scores(ratios, {obj.instance_id: obj.volume for obj in scored},
                                   self._config.heuristics.bestfit_tolerance)
-        best = sorted(scored, key=lambda obj: -self.scores[obj.instance_id])  # stable: ties keep bbox order
-        return best + ordered[len(scored):]
+        return self._by_score(scored) + ordered[len(scored):]
+
+    def _by_score(self, scored: list[ObjectInstance]) -> list[ObjectInstance]:
+        return sorted(scored, key=lambda obj: -self.scores[obj.instance_id])  # stable: ties keep bbox order
 
     def candidates(self, box_heightmap: np.ndarray) -> int:
         """How many of the largest objects to score: the late count once the box is filled far enough."""
@@ -125,6 +139,43 @@ class BestFitSequence:
         choice = self._placement.choose(box_heightmap, self._heightmaps[instance.instance_id])
         if choice is None:
             return math.inf
+        self._choices[instance.instance_id] = choice
         added = added_volume(box_heightmap, choice, self._config.box.pixel_size)
         volume = max(instance.volume, 1e-9)
         return weighted_ratio(added / volume, volume, self._config.heuristics.bestfit_volume_exponent)
+
+
+UNSTABLE_PENALTY = 10.0  # a tried object that did not settle stable scores this far below its bestfit score
+
+
+class CheckedBestFitSequence(BestFitSequence):
+    """Bestfit whose best-scored objects' HM placements are checked in physics (teacher `bestfit-check`)."""
+
+    name = "bestfit-check"
+
+    def __init__(self, config: PackingConfig) -> None:
+        super().__init__(config)
+        if config.heuristics.bestfit_checks < 1:
+            raise ValueError(f"heuristics.bestfit_checks must be at least 1, got {config.heuristics.bestfit_checks}")
+
+    def rank(self, state: PackingState) -> list[ObjectInstance]:
+        raise TypeError(f"sequence policy {self.name!r} checks objects in the simulator: use rank_with_trials")
+
+    def rank_with_trials(self, state: PackingState, trials: PlacementTrials) -> list[ObjectInstance]:
+        """Bestfit's ranking with the first object whose HM placement settles stable first (see the module)."""
+        ranked = super().rank(state)
+        scored = [obj for obj in ranked if obj.instance_id in self._choices]  # finite scores, best first
+        unstable = []
+        for instance in scored[: self._config.heuristics.bestfit_checks]:
+            choice = self._choices[instance.instance_id]
+            position, quaternion = placement_pose(
+                choice.heightmaps, choice.row, choice.col, choice.z, self._config.box.pixel_size
+            )
+            outcome, _ = trials.try_place(instance, position, quaternion)
+            if outcome.stable:
+                for key in unstable:
+                    self.scores[key] -= UNSTABLE_PENALTY
+                ranked_scored = self._by_score([obj for obj in ranked if obj.instance_id in self.scores])
+                return ranked_scored + [obj for obj in ranked if obj.instance_id not in self.scores]
+            unstable.append(instance.instance_id)
+        return ranked

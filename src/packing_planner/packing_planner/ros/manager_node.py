@@ -72,11 +72,11 @@ from packing_planner.geometry.box_heightmap import HeightmapError, validate_heig
 from packing_planner.policies.base import SequencePolicy
 from packing_planner.policies.methods import (
     BEST_HEURISTIC,
-    SEQUENCES,
     CheckpointError,
     NodePolicies,
     UnknownMethodError,
     method_parts,
+    node_sequences,
 )
 from packing_planner.policies.state import ObjectViewCache, PackingState, top_k_by_bbox
 from packing_planner.ros.remote import (
@@ -186,12 +186,12 @@ class ManagerNode(Node):
         super().__init__("manager_node")
         self.config: PackingConfig = declare_config_parameters(self, PackingConfig, sections=MANAGER_SECTIONS)
         self.sequence_name = declare_node_parameter(
-            self, "sequence_policy", "bbox", f"select_object's sequence policy: {', '.join(SEQUENCES)}"
+            self, "sequence_policy", "bbox", f"select_object's sequence policy: {', '.join(node_sequences())}"
         )
         checkpoint = declare_node_parameter(
             self, "manager_checkpoint", "", "checkpoint of a learned sequence_policy (read once at start)"
         )
-        self.sequences = NodePolicies("sequence", SEQUENCES, self.sequence_name, checkpoint)
+        self.sequences = NodePolicies("sequence", node_sequences(), self.sequence_name, checkpoint)
         self.sequence_policy = self.sequences.factory(self.sequence_name)(self.config, 0)
         self.default_method = declare_node_parameter(self, "method", BEST_HEURISTIC, "method when a request names none")
         self.call_timeout = float(declare_node_parameter(
@@ -327,6 +327,11 @@ class ManagerNode(Node):
             objects = {views.object_id: views for views in scene.catalog.objects}
             case = [catalog_instance(views) for views in scene.catalog.objects]
             sequence_name, placement_name = method_parts(method)
+            if sequence_name not in node_sequences():
+                raise PlanRequestError(
+                    f"sequence policy {sequence_name!r} checks objects in the simulator, which this node reaches "
+                    "only as a remote service: run it in-process (packing plan / packing benchmark)"
+                )
             try:
                 sequence = self.sequences.factory(sequence_name)(self.config, spec.seed)
             except CheckpointError as err:
