@@ -322,6 +322,8 @@ PLAN_PROBLEMS = {
     "empty set": (dict(object_set="easy", items=3), "'easy' object set is empty"),
     "negative items": (dict(object_set="hard", items=-2), "items must be 0 or more"),
     "unknown method": (dict(object_set="hard", items=2, method="teleport"), "unknown method 'teleport'"),
+    "physics sequence teacher": (dict(object_set="hard", items=2, method="bestfit-check+hm"), "run it in-process"),
+    "physics placement teacher": (dict(object_set="hard", items=2, method="bbox+hm-check"), "run it in-process"),
     "unknown set": (dict(object_set="medium"), "unknown object set 'medium'"),
     "names and paths": (dict(object_names=["ycb/003_cracker_box"], mesh_paths=["/tmp/x.stl"]), "one way only"),
     "negative time budget": (dict(object_set="hard", time_budget=-1.0), "time_budget"),

@@ -76,6 +76,7 @@ from packing_planner.policies.methods import (
     NodePolicies,
     UnknownMethodError,
     method_parts,
+    node_placements,
     node_sequences,
 )
 from packing_planner.policies.state import ObjectViewCache, PackingState, top_k_by_bbox
@@ -118,11 +119,17 @@ def checked_plan_request(request, default_method: str, config: PackingConfig) ->
     """(method, case spec) of a PlanPacking request or Pack goal, or PlanRequestError naming the problem."""
     method = request.method or default_method
     try:
-        method_parts(method)
+        sequence, placement = method_parts(method)
         spec = case_spec_from_request(request)
         check_case_spec(spec, config.limits)
     except (UnknownMethodError, CaseSpecError) as err:
         raise PlanRequestError(str(err)) from err
+    for role, name, served in (("sequence", sequence, node_sequences()), ("placement", placement, node_placements())):
+        if name not in served:
+            raise PlanRequestError(
+                f"{role} policy {name!r} checks its choices in the simulator, which the nodes reach only as a "
+                "remote service: run it in-process (packing plan / packing benchmark)"
+            )
     if not (math.isfinite(request.time_budget) and request.time_budget >= 0):
         raise PlanRequestError(
             f"time_budget must be 0 (none) or a positive number of seconds, got {request.time_budget}")
@@ -327,11 +334,6 @@ class ManagerNode(Node):
             objects = {views.object_id: views for views in scene.catalog.objects}
             case = [catalog_instance(views) for views in scene.catalog.objects]
             sequence_name, placement_name = method_parts(method)
-            if sequence_name not in node_sequences():
-                raise PlanRequestError(
-                    f"sequence policy {sequence_name!r} checks objects in the simulator, which this node reaches "
-                    "only as a remote service: run it in-process (packing plan / packing benchmark)"
-                )
             try:
                 sequence = self.sequences.factory(sequence_name)(self.config, spec.seed)
             except CheckpointError as err:
