@@ -4,7 +4,9 @@ Reads worker label shards of a physics teacher (`packing label --teacher bbox+hm
 candidate has its settled-stable flag), computes per candidate geometric features of the placement at
 full resolution (landing height, object size, gaps under the footprint, contact shares and the centre
 of mass's margin inside the contacts' convex hull at 2 / 5 / 10 mm, gap under the centre of mass,
-neighbourhood height, HM rank) and cross-validates a gradient-boosted classifier, split by case:
+neighbourhood height, HM rank) and cross-validates a gradient-boosted classifier, split by case,
+beside the object's identity alone (each candidate predicted by its object's majority verdict in the
+other folds):
 
     .venv/bin/python -m pip install scikit-learn   # the probe's only extra dependency
     .venv/bin/python scripts/stability_probe.py out/labels-col --config config/collision_geometry.yaml
@@ -67,6 +69,18 @@ def candidate_features(box: np.ndarray, hm: OrientedHeightmaps, row: int, col: i
     return features + [float(under) if np.isfinite(under) else 0.1, float(around.max()) - z - hm.height]
 
 
+def identity_accuracy(stable: np.ndarray, names: np.ndarray, groups: np.ndarray) -> float:
+    """Accuracy of predicting each candidate by its object's majority verdict in the other folds (by case)."""
+    from sklearn.model_selection import GroupKFold
+
+    right = 0
+    for train, test in GroupKFold(5).split(stable, groups=groups):
+        overall = stable[train].mean() >= 0.5
+        verdict = {name: stable[train][names[train] == name].mean() >= 0.5 for name in set(names[train])}
+        right += sum(verdict.get(name, overall) == flag for name, flag in zip(names[test], stable[test]))
+    return right / stable.size
+
+
 def main() -> int:
     parser = argparse.ArgumentParser(description=__doc__.splitlines()[0])
     parser.add_argument("labels", help="label folder (OUT/<key>) or its parent")
@@ -79,7 +93,7 @@ def main() -> int:
     config = load_config(args.config)
     paths = shard_paths(args.labels)[: args.cases or None]
     states = LabelledStates([], config, load_pool(config).models, factor=1, temperature=1.0)  # its heightmaps only
-    features, stable, groups = [], [], []
+    features, stable, groups, names = [], [], [], []
     for path in paths:
         with np.load(path) as shard:
             for i in range(shard["scale"].size):
@@ -94,12 +108,14 @@ def main() -> int:
                                                        config.box.pixel_size))
                     stable.append(score > -UNSTABLE_PENALTY / 2)
                     groups.append(int(shard["case_seed"]))
+                    names.append(str(shard["object_name"][i]))
     x, y = np.array(features), np.array(stable, dtype=bool)
     model = HistGradientBoostingClassifier(max_iter=300, learning_rate=0.05, random_state=0)
     predicted = cross_val_predict(model, x, y, groups=np.array(groups), cv=GroupKFold(5), method="predict_proba")
     accuracy = float(((predicted[:, 1] > 0.5) == y).mean())
     print(f"{len(paths)} cases, {len(y)} candidates, {y.mean():.3f} stable; gradient-boosted accuracy "
-          f"{accuracy:.3f} (5 folds by case) against {max(y.mean(), 1 - y.mean()):.3f} for the majority class")
+          f"{accuracy:.3f} (5 folds by case) against {max(y.mean(), 1 - y.mean()):.3f} for the majority class, "
+          f"{identity_accuracy(y, np.array(names), np.array(groups)):.3f} for the object's identity")
     return 0
 
 
