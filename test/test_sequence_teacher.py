@@ -195,10 +195,10 @@ def three_cubes(model_factory):
 
 
 def checked_teacher(checks):
-    from packing_planner.policies.sequence_teachers import CheckedBestFitSequence
+    from packing_planner.policies.methods import SEQUENCES
 
-    return CheckedBestFitSequence(PackingConfig(heuristics=HeuristicConfig(bestfit_candidates=3,
-                                                                           bestfit_checks=checks)))
+    config = PackingConfig(heuristics=HeuristicConfig(bestfit_candidates=3, bestfit_checks=checks))
+    return SEQUENCES["bestfit-check"].build(config, 0, None)
 
 
 def test_bestfit_check_packs_first_the_best_fit_that_settles_stable(model_factory):
@@ -252,3 +252,23 @@ def test_an_episode_gives_a_physics_sequence_teacher_its_simulator_and_a_remote_
     placer = PolicyPlacer(placement, case_heightmaps(objects, config)[0], config.box.pixel_size)
     with pytest.raises(ValueError, match="in-process simulator"):
         run_episode(objects, checked_teacher(3), placer, Remote(), config, PackingPlan("bestfit-check+hm", "", 0, 3))
+
+
+def test_any_order_can_be_checked_and_sp_check_wraps_the_learned_manager(model_factory):
+    from packing_planner.policies.methods import SEQUENCES, node_sequences, policy_factory
+    from packing_planner.policies.sequence import BoundingBoxSequence
+    from packing_planner.policies.sequence_teachers import CheckedSequence
+
+    objects = three_cubes(model_factory)  # bounding boxes: cube 1.0 L, plate 0.8 L, bar 0.75 L
+    state = PackingState(hole_box(50, 0.1), objects, 0.0)
+    order = [obj.instance_id for obj in BoundingBoxSequence().rank(state)]
+    assert order == [0, 1, 2]
+    for checks, tried, ranked in ((2, [0, 1], [0, 1, 2]), (3, [0, 1, 2], [2, 0, 1])):
+        config = PackingConfig(heuristics=HeuristicConfig(bestfit_checks=checks))
+        trials = ScriptedTrials(stable_ids={2})
+        checked = CheckedSequence(BoundingBoxSequence(), config, "bbox-check")
+        assert [obj.instance_id for obj in checked.rank_with_trials(state, trials)] == ranked
+        assert trials.tried == tried and checked.scores == {}  # the bbox order keeps no scores
+    learned = policy_factory("sequence", SEQUENCES, "sp-check")(CONFIG, 0)  # the shipped manager, checked
+    assert learned.name == "sp-check" and type(learned.inner).__name__ == "LearnedSequence"
+    assert "sp-check" not in node_sequences()

@@ -25,6 +25,7 @@ from packing_planner.learning.placement_net import bf16_supported
 from packing_planner.learning.training_io import read_checkpoint
 from packing_planner.policies.methods import SEQUENCES, CheckpointError
 from packing_planner.policies.state import PackingState, top_k_by_bbox
+from packing_planner.policies.sequence_teachers import CheckedSequence
 from packing_planner.settings import PackingConfig
 
 
@@ -120,3 +121,8 @@ class LearnedSequence:
 def build_sequence(config: Any, seed: int, manager: LoadedManager) -> LearnedSequence:
     """PolicyKind.build of `sp`."""
     return LearnedSequence(config, manager)
+
+
+def build_checked_sequence(config: Any, seed: int, manager: LoadedManager) -> CheckedSequence:
+    """PolicyKind.build of `sp-check`: the learned order, its first objects' HM placements checked in physics."""
+    return CheckedSequence(LearnedSequence(config, manager), config, "sp-check")

@@ -28,7 +28,7 @@ from packing_planner.policies.placement import (
 )
 from packing_planner.policies.physics_teachers import CheckedHM, SettledHM
 from packing_planner.policies.sequence import BoundingBoxSequence, RandomSequence, VolumeSequence
-from packing_planner.policies.sequence_teachers import BestFitSequence, CheckedBestFitSequence
+from packing_planner.policies.sequence_teachers import BestFitSequence, CheckedSequence
 
 P = TypeVar("P")  # a SequencePolicy or a PlacementPolicy
 SHIPPED = Path(__file__).resolve().parent.parent / "checkpoints"  # trained checkpoints installed with the package
@@ -79,10 +79,15 @@ SEQUENCES: dict[str, PolicyKind[SequencePolicy]] = {
     "bbox": PolicyKind(lambda config, seed, model: BoundingBoxSequence()),
     "volume": PolicyKind(lambda config, seed, model: VolumeSequence()),
     "bestfit": PolicyKind(lambda config, seed, model: BestFitSequence(config), teacher=True),
-    "bestfit-check": PolicyKind(lambda config, seed, model: CheckedBestFitSequence(config), teacher=True,
-                                needs_simulator=True),
+    "bestfit-check": PolicyKind(
+        lambda config, seed, model: CheckedSequence(BestFitSequence(config), config, "bestfit-check"), teacher=True,
+        needs_simulator=True,
+    ),
     "sp": PolicyKind(_learned("learned_sequence", "build_sequence"),
                      load=_learned("learned_sequence", "load_manager"), shipped=SHIPPED / "manager.pt"),
+    "sp-check": PolicyKind(_learned("learned_sequence", "build_checked_sequence"),
+                           load=_learned("learned_sequence", "load_manager"), shipped=SHIPPED / "manager.pt",
+                           needs_simulator=True),
 }
 
 PLACEMENTS: dict[str, PolicyKind[PlacementPolicy]] = {

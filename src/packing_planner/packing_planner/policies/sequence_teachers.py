@@ -18,14 +18,15 @@ nothing but the heightmaps (no physics), so a network can learn it from
 cheap labels. `scores` keeps the last ranking's
 teacher scores (minus the ratio, higher is better) for the labeller.
 
-`bestfit-check`: bestfit whose `heuristics.bestfit_checks` best-scored objects
-have their best HM placement tried in the simulator (PackingSimulator.try_place:
-settle, scan, undo), best score first: the first one that settles stable goes
-first, and those tried before it that did not fall below every untried object
-(their score minus UNSTABLE_PENALTY). When none settles stable the bestfit
-ranking stands. Its score is about HM's placement, so it is exact with HM
-placement (`bestfit-check+hm`). It needs the in-process simulator, like the
-worker's physics teachers.
+`bestfit-check` (and `sp-check`, the learned manager's order): bestfit whose
+first `heuristics.bestfit_checks` objects, best score first, have their best HM
+placement tried in the simulator (PackingSimulator.try_place: settle, scan,
+undo): the first one that settles stable goes first, and those tried before
+it that did not go last (in the scores, their score minus UNSTABLE_PENALTY:
+below every untried object). When none settles stable the inner ranking
+stands. The check is about HM's placement, so it is exact with HM placement
+(`bestfit-check+hm`). It needs the in-process simulator, like the worker's
+physics teachers.
 """
 from __future__ import annotations
 
@@ -38,7 +39,7 @@ from packing_sim.object_model import ObjectInstance
 from packing_planner.geometry.box_heightmap import place_on_heightmap
 from packing_planner.geometry.object_heightmaps import OrientedHeightmaps, instance_heightmaps
 from packing_planner.geometry.landing import placement_pose
-from packing_planner.policies.base import PlacementChoice, PlacementTrials
+from packing_planner.policies.base import PlacementChoice, PlacementTrials, SequencePolicy
 from packing_planner.policies.placement import HeightmapMinimization
 from packing_planner.policies.state import PackingState, top_k_by_bbox
 from packing_planner.settings import PackingConfig
@@ -109,20 +110,18 @@ class BestFitSequence:
         self._config = config
         self._placement = HeightmapMinimization(config.box, config.heuristics)
         self._heightmaps: dict[int, list[OrientedHeightmaps]] = {}
-        self._choices: dict[int, PlacementChoice] = {}  # instance id -> HM's placement in the last ranking
+        self.choices: dict[int, PlacementChoice] = {}  # instance id -> HM's placement in the last ranking
         self.scores: dict[int, float] = {}  # instance id -> teacher score of the last ranking (-inf: no room)
 
     def rank(self, state: PackingState) -> list[ObjectInstance]:
         ordered = top_k_by_bbox(state.remaining, None)
         scored = ordered[: self.candidates(state.box_heightmap)]
-        self._choices = {}
+        self.choices = {}
         ratios = {obj.instance_id: self.fit_ratio(state.box_heightmap, obj) for obj in scored}
         self.scores = tied_scores(ratios, {obj.instance_id: obj.volume for obj in scored},
                                   self._config.heuristics.bestfit_tolerance)
-        return self._by_score(scored) + ordered[len(scored):]
-
-    def _by_score(self, scored: list[ObjectInstance]) -> list[ObjectInstance]:
-        return sorted(scored, key=lambda obj: -self.scores[obj.instance_id])  # stable: ties keep bbox order
+        best = sorted(scored, key=lambda obj: -self.scores[obj.instance_id])  # stable: ties keep bbox order
+        return best + ordered[len(scored):]
 
     def candidates(self, box_heightmap: np.ndarray) -> int:
         """How many of the largest objects to score: the late count once the box is filled far enough."""
@@ -139,43 +138,65 @@ class BestFitSequence:
         choice = self._placement.choose(box_heightmap, self._heightmaps[instance.instance_id])
         if choice is None:
             return math.inf
-        self._choices[instance.instance_id] = choice
+        self.choices[instance.instance_id] = choice
         added = added_volume(box_heightmap, choice, self._config.box.pixel_size)
         volume = max(instance.volume, 1e-9)
         return weighted_ratio(added / volume, volume, self._config.heuristics.bestfit_volume_exponent)
 
 
-UNSTABLE_PENALTY = 10.0  # a tried object that did not settle stable scores this far below its bestfit score
+UNSTABLE_PENALTY = 10.0  # a tried object that did not settle stable scores this far below its own score
 
 
-class CheckedBestFitSequence(BestFitSequence):
-    """Bestfit whose best-scored objects' HM placements are checked in physics (teacher `bestfit-check`)."""
+class CheckedSequence:
+    """A sequence policy whose first objects have their HM placement tried in physics (see the module).
 
-    name = "bestfit-check"
+    Wraps `inner` (bestfit: `bestfit-check`; the learned manager: `sp-check`);
+    `scores` are the inner policy's (if it keeps any) with the unstable tried
+    ones lowered by UNSTABLE_PENALTY.
+    """
 
-    def __init__(self, config: PackingConfig) -> None:
-        super().__init__(config)
+    def __init__(self, inner: SequencePolicy, config: PackingConfig, name: str) -> None:
         if config.heuristics.bestfit_checks < 1:
             raise ValueError(f"heuristics.bestfit_checks must be at least 1, got {config.heuristics.bestfit_checks}")
+        self.inner, self.name, self._config = inner, name, config
+        self._placement = HeightmapMinimization(config.box, config.heuristics)
+        self._heightmaps: dict[int, list[OrientedHeightmaps]] = {}
+        self.scores: dict[int, float] = {}
 
     def rank(self, state: PackingState) -> list[ObjectInstance]:
         raise TypeError(f"sequence policy {self.name!r} checks objects in the simulator: use rank_with_trials")
 
     def rank_with_trials(self, state: PackingState, trials: PlacementTrials) -> list[ObjectInstance]:
-        """Bestfit's ranking with the first object whose HM placement settles stable first (see the module)."""
-        ranked = super().rank(state)
-        scored = [obj for obj in ranked if obj.instance_id in self._choices]  # finite scores, best first
-        unstable = []
-        for instance in scored[: self._config.heuristics.bestfit_checks]:
-            choice = self._choices[instance.instance_id]
+        """The inner ranking with the first of its objects whose HM placement settles stable first."""
+        ranked = self.inner.rank(state)
+        self.scores = dict(getattr(self.inner, "scores", {}))
+        made = getattr(self.inner, "choices", None)  # bestfit: only the objects it found a placement for
+        unstable: list[int] = []
+        for instance in ranked if made is None else [obj for obj in ranked if obj.instance_id in made]:
+            if len(unstable) == self._config.heuristics.bestfit_checks:
+                break
+            choice = self._choice(state.box_heightmap, instance)
+            if choice is None:
+                continue  # no legal placement: the episode leaves it out
             position, quaternion = placement_pose(
                 choice.heightmaps, choice.row, choice.col, choice.z, self._config.box.pixel_size
             )
             outcome, _ = trials.try_place(instance, position, quaternion)
             if outcome.stable:
                 for key in unstable:
-                    self.scores[key] -= UNSTABLE_PENALTY
-                ranked_scored = self._by_score([obj for obj in ranked if obj.instance_id in self.scores])
-                return ranked_scored + [obj for obj in ranked if obj.instance_id not in self.scores]
+                    if key in self.scores:
+                        self.scores[key] -= UNSTABLE_PENALTY
+                rest = [obj for obj in ranked if obj is not instance]
+                return ([instance] + [obj for obj in rest if obj.instance_id not in unstable]
+                        + [obj for obj in rest if obj.instance_id in unstable])
             unstable.append(instance.instance_id)
         return ranked
+
+    def _choice(self, box_heightmap: np.ndarray, instance: ObjectInstance) -> PlacementChoice | None:
+        """HM's placement of `instance`, None where it has no legal one."""
+        made = getattr(self.inner, "choices", {})
+        if instance.instance_id in made:  # bestfit's own HM placements from this ranking
+            return made[instance.instance_id]
+        if instance.instance_id not in self._heightmaps:
+            self._heightmaps[instance.instance_id] = instance_heightmaps(instance, self._config)
+        return self._placement.choose(box_heightmap, self._heightmaps[instance.instance_id])
