@@ -269,6 +269,7 @@ def test_any_order_can_be_checked_and_sp_check_wraps_the_learned_manager(model_f
         checked = CheckedSequence(BoundingBoxSequence(), config, "bbox-check")
         assert [obj.instance_id for obj in checked.rank_with_trials(state, trials)] == ranked
         assert trials.tried == tried and checked.scores == {}  # the bbox order keeps no scores
+    assert "sp-check" in SEQUENCES and "sp-check" not in node_sequences()
+    pytest.importorskip("torch")  # the engine tests run without it
     learned = policy_factory("sequence", SEQUENCES, "sp-check")(CONFIG, 0)  # the shipped manager, checked
     assert learned.name == "sp-check" and type(learned.inner).__name__ == "LearnedSequence"
-    assert "sp-check" not in node_sequences()
