@@ -170,12 +170,13 @@ class CheckedSequence:
         """The inner ranking with the first of its objects whose HM placement settles stable first."""
         ranked = self.inner.rank(state)
         self.scores = dict(getattr(self.inner, "scores", {}))
-        made = getattr(self.inner, "choices", None)  # bestfit: only the objects it found a placement for
+        made = getattr(self.inner, "choices", None)  # bestfit's HM placements of this ranking: only those are tried
+        candidates = ranked if made is None else [obj for obj in ranked if obj.instance_id in made]
         unstable: list[int] = []
-        for instance in ranked if made is None else [obj for obj in ranked if obj.instance_id in made]:
+        for instance in candidates:
             if len(unstable) == self._config.heuristics.bestfit_checks:
                 break
-            choice = self._choice(state.box_heightmap, instance)
+            choice = made[instance.instance_id] if made is not None else self._hm_choice(state.box_heightmap, instance)
             if choice is None:
                 continue  # no legal placement: the episode leaves it out
             position, quaternion = placement_pose(
@@ -192,11 +193,8 @@ class CheckedSequence:
             unstable.append(instance.instance_id)
         return ranked
 
-    def _choice(self, box_heightmap: np.ndarray, instance: ObjectInstance) -> PlacementChoice | None:
+    def _hm_choice(self, box_heightmap: np.ndarray, instance: ObjectInstance) -> PlacementChoice | None:
         """HM's placement of `instance`, None where it has no legal one."""
-        made = getattr(self.inner, "choices", {})
-        if instance.instance_id in made:  # bestfit's own HM placements from this ranking
-            return made[instance.instance_id]
         if instance.instance_id not in self._heightmaps:
             self._heightmaps[instance.instance_id] = instance_heightmaps(instance, self._config)
         return self._placement.choose(box_heightmap, self._heightmaps[instance.instance_id])
