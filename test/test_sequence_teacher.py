@@ -273,3 +273,52 @@ def test_any_order_can_be_checked_and_sp_check_wraps_the_learned_manager(model_f
     pytest.importorskip("torch")  # the engine tests run without it
     learned = policy_factory("sequence", SEQUENCES, "sp-check")(CONFIG, 0)  # the shipped manager, checked
     assert learned.name == "sp-check" and type(learned.inner).__name__ == "LearnedSequence"
+
+
+def _count_searches(placement):
+    """Wraps HM's search on this instance; the list of box heightmaps it searched."""
+    searched, search = [], placement._search
+
+    def counted(box_heightmap, heightmaps):
+        searched.append(box_heightmap)
+        return search(box_heightmap, heightmaps)
+
+    placement._search = counted
+    return searched
+
+
+def test_hm_keeps_its_choices_on_the_current_box_and_searches_a_new_box_again(model_factory):
+    from packing_planner.policies.placement import HeightmapMinimization
+
+    cube = cube_instance(model_factory, 0, (0.1, 0.1, 0.1))
+    maps, box = instance_heightmaps(cube, CONFIG), hole_box(50, 0.1)
+    hm = HeightmapMinimization(CONFIG.box, CONFIG.heuristics)
+    searched = _count_searches(hm)
+    first = hm.choose(box, maps)
+    assert hm.choose(box, maps) is first and len(searched) == 1
+    again = hm.choose(box.copy(), maps)  # an equal box is another box: no stale answer for a changed array
+    assert len(searched) == 2 and (again.row, again.col, again.z) == (first.row, first.col, first.z)
+    full = np.full(CONFIG.box.shape, CONFIG.box.height, np.float32)
+    assert hm.choose(full, maps) is None and hm.choose(full, maps) is None and len(searched) == 3
+
+
+def test_bestfit_uses_the_episodes_heightmaps_and_shares_hm_with_the_placement(model_factory, monkeypatch):
+    from packing_planner.evaluation.episode import case_heightmaps
+    from packing_planner.policies import sequence_teachers
+    from packing_planner.policies.methods import make_method
+
+    objects = three_cubes(model_factory)
+    config = PackingConfig(heuristics=HeuristicConfig(bestfit_candidates=3))
+    maps, _ = case_heightmaps(objects, config)
+    sequence, placement = make_method("bestfit+hm", config)
+    searched = _count_searches(placement)
+
+    def no_heightmaps(*args):
+        raise AssertionError("the state holds the heightmaps: none are computed")
+
+    monkeypatch.setattr(sequence_teachers, "instance_heightmaps", no_heightmaps)
+    state = PackingState(hole_box(50, 0.1), objects, 0.0, heightmaps=maps)
+    first = sequence.rank(state)[0]
+    assert len(searched) == 3  # one HM search per scored object
+    choice = placement.choose(state.box_heightmap, maps[first.instance_id])  # the episode's placement of it
+    assert len(searched) == 3 and choice is sequence.choices[first.instance_id]

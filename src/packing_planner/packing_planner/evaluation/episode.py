@@ -85,7 +85,11 @@ Observer = Callable[[PackingState, StepAction, StepReward, PackingState], None] 
 
 
 class Placer(Protocol):
-    """Decides where one object goes on the current box heightmap (None: nowhere legal)."""
+    """Decides where one object goes on the current box heightmap (None: nowhere legal).
+
+    A placer that holds the case's per-orientation heightmaps (PolicyPlacer's
+    `heightmaps`) shares them with the sequence policy through the state.
+    """
 
     def decide(self, box_heightmap: np.ndarray, instance: ObjectInstance) -> PlacementDecision | None: ...
 
@@ -170,7 +174,8 @@ def run_episode(
     """
     box = config.box
     box_heightmap = validate_heightmap(simulator.scan_heightmap(), box.shape, box.height)
-    state = PackingState(box_heightmap, tuple(case), 0.0, (), config.top_k, ObjectViewCache(box.pixel_size))
+    state = PackingState(box_heightmap, tuple(case), 0.0, (), config.top_k, ObjectViewCache(box.pixel_size),
+                         heightmaps=getattr(placer, "heightmaps", None))
     try:
         while state.remaining:
             if deadline is not None and time.monotonic() > deadline:

@@ -221,6 +221,15 @@ def make_method(
     sequence_checkpoint: str | Path | None = None,
     placement_checkpoint: str | Path | None = None,
 ) -> tuple[SequencePolicy, PlacementPolicy]:
-    """Build the (sequence, placement) policies of a method, seeded for reproducibility."""
+    """Build the (sequence, placement) policies of a method, seeded for reproducibility.
+
+    A sequence teacher that searches with HM shares the placement's HM (plain
+    HM only: the same search), so the episode's placement of the object it
+    ranks first is a lookup.
+    """
     sequence, placement = method_factories(name, sequence_checkpoint, placement_checkpoint)
-    return sequence(config, seed), placement(config, seed)
+    built_sequence, built_placement = sequence(config, seed), placement(config, seed)
+    share = getattr(built_sequence, "share_hm", None)
+    if share is not None and type(built_placement) is HeightmapMinimization:
+        share(built_placement)
+    return built_sequence, built_placement

@@ -91,13 +91,41 @@ class RandomLegalPlacement(_SeededPlacement):
         return PlacementChoice(chosen.heightmaps, row, col, float(chosen.landing[row, col]), 0.0)
 
 
+class _ChoiceMemo:
+    """A policy's choices on the last box heightmap it searched, by the identity of the object's heightmaps.
+
+    Identity, not equality: callers never copy or change these arrays within a
+    decision. Every entry keeps the box and heightmaps it is for, so calls from
+    two threads can only miss, never answer for the wrong box.
+    """
+
+    def __init__(self) -> None:
+        self._entries: dict[int, tuple[np.ndarray, Sequence[OrientedHeightmaps], PlacementChoice | None]] = {}
+        self._box: np.ndarray | None = None
+
+    def get(self, box_heightmap: np.ndarray, heightmaps: Sequence[OrientedHeightmaps]) -> tuple[bool, PlacementChoice | None]:
+        entry = self._entries.get(id(heightmaps))
+        if entry is not None and entry[0] is box_heightmap and entry[1] is heightmaps:
+            return True, entry[2]
+        return False, None
+
+    def put(self, box_heightmap: np.ndarray, heightmaps: Sequence[OrientedHeightmaps],
+            choice: PlacementChoice | None) -> None:
+        if self._box is not box_heightmap:
+            self._entries, self._box = {}, box_heightmap
+        self._entries[id(heightmaps)] = (box_heightmap, heightmaps, choice)
+
+
 class HeightmapMinimization:
     """HM (Wang & Hauser 2019): minimise the heightmap sum after placement, bottom-left tie-break.
 
     Searches all orientations and positions at its own resolution
     (`heuristics.hm_resolution`, conservative pooling), then places at full
     resolution with the exact landing height. The choice keeps the whole
-    ranking as its candidates (centre pixels at box resolution).
+    ranking as its candidates (centre pixels at box resolution). The search is
+    deterministic, so the choices on the current box heightmap are kept: a
+    sequence teacher sharing this instance with the episode's placement
+    (`share_hm`) has searched the object it ranks first already.
     """
 
     name = "hm"
@@ -109,8 +137,18 @@ class HeightmapMinimization:
         self._box = box
         self._heuristics = heuristics
         self._factor = hm_factor(box, heuristics.hm_resolution)
+        self._memo = _ChoiceMemo()
 
     def choose(
+        self, box_heightmap: np.ndarray, heightmaps: Sequence[OrientedHeightmaps]
+    ) -> PlacementChoice | None:
+        known, choice = self._memo.get(box_heightmap, heightmaps)
+        if not known:
+            choice = self._search(box_heightmap, heightmaps)
+            self._memo.put(box_heightmap, heightmaps, choice)
+        return choice
+
+    def _search(
         self, box_heightmap: np.ndarray, heightmaps: Sequence[OrientedHeightmaps]
     ) -> PlacementChoice | None:
         candidates, pooled = self._candidates(box_heightmap, heightmaps)

@@ -31,6 +31,7 @@ physics teachers.
 from __future__ import annotations
 
 import math
+from typing import Sequence
 
 import numpy as np
 
@@ -43,6 +44,22 @@ from packing_planner.policies.base import PlacementChoice, PlacementTrials, Sequ
 from packing_planner.policies.placement import HeightmapMinimization
 from packing_planner.policies.state import PackingState, top_k_by_bbox
 from packing_planner.settings import PackingConfig
+
+
+class HeightmapLookup:
+    """Objects' per-orientation heightmaps: the episode's (state.heightmaps) where it has them, else computed once."""
+
+    def __init__(self, config: PackingConfig) -> None:
+        self._config = config
+        self._own: dict[int, list[OrientedHeightmaps]] = {}
+
+    def of(self, state: PackingState, instance: ObjectInstance) -> Sequence[OrientedHeightmaps]:
+        shared = state.heightmaps
+        if shared is not None and instance.instance_id in shared:
+            return shared[instance.instance_id]
+        if instance.instance_id not in self._own:
+            self._own[instance.instance_id] = instance_heightmaps(instance, self._config)
+        return self._own[instance.instance_id]
 
 
 def added_volume(box_heightmap: np.ndarray, choice: PlacementChoice, pixel_size: float) -> float:
@@ -109,15 +126,20 @@ class BestFitSequence:
             )
         self._config = config
         self._placement = HeightmapMinimization(config.box, config.heuristics)
-        self._heightmaps: dict[int, list[OrientedHeightmaps]] = {}
+        self._heightmaps = HeightmapLookup(config)
         self.choices: dict[int, PlacementChoice] = {}  # instance id -> HM's placement in the last ranking
         self.scores: dict[int, float] = {}  # instance id -> teacher score of the last ranking (-inf: no room)
+
+    def share_hm(self, placement: HeightmapMinimization) -> None:
+        """Search with the episode's HM placement (the same search), so its choice of our first object is known."""
+        self._placement = placement
 
     def rank(self, state: PackingState) -> list[ObjectInstance]:
         ordered = top_k_by_bbox(state.remaining, None)
         scored = ordered[: self.candidates(state.box_heightmap)]
         self.choices = {}
-        ratios = {obj.instance_id: self.fit_ratio(state.box_heightmap, obj) for obj in scored}
+        ratios = {obj.instance_id: self.fit_ratio(state.box_heightmap, obj, self._heightmaps.of(state, obj))
+                  for obj in scored}
         self.scores = tied_scores(ratios, {obj.instance_id: obj.volume for obj in scored},
                                   self._config.heuristics.bestfit_tolerance)
         best = sorted(scored, key=lambda obj: -self.scores[obj.instance_id])  # stable: ties keep bbox order
@@ -131,11 +153,15 @@ class BestFitSequence:
             return heuristics.bestfit_late_candidates
         return heuristics.bestfit_candidates
 
-    def fit_ratio(self, box_heightmap: np.ndarray, instance: ObjectInstance) -> float:
-        """1 + voids of HM's placement per unit of volume**p (p = 1: added / volume); inf with no legal placement."""
-        if instance.instance_id not in self._heightmaps:
-            self._heightmaps[instance.instance_id] = instance_heightmaps(instance, self._config)
-        choice = self._placement.choose(box_heightmap, self._heightmaps[instance.instance_id])
+    def fit_ratio(self, box_heightmap: np.ndarray, instance: ObjectInstance,
+                  heightmaps: Sequence[OrientedHeightmaps] | None = None) -> float:
+        """1 + voids of HM's placement per unit of volume**p (p = 1: added / volume); inf with no legal placement.
+
+        `heightmaps`: the instance's per-orientation heightmaps (None: computed here).
+        """
+        if heightmaps is None:
+            heightmaps = instance_heightmaps(instance, self._config)
+        choice = self._placement.choose(box_heightmap, heightmaps)
         if choice is None:
             return math.inf
         self.choices[instance.instance_id] = choice
@@ -160,8 +186,15 @@ class CheckedSequence:
             raise ValueError(f"heuristics.bestfit_checks must be at least 1, got {config.heuristics.bestfit_checks}")
         self.inner, self.name, self._config = inner, name, config
         self._placement = HeightmapMinimization(config.box, config.heuristics)
-        self._heightmaps: dict[int, list[OrientedHeightmaps]] = {}
+        self._heightmaps = HeightmapLookup(config)
         self.scores: dict[int, float] = {}
+
+    def share_hm(self, placement: HeightmapMinimization) -> None:
+        """Search (and let the inner policy search) with the episode's HM placement; see BestFitSequence.share_hm."""
+        self._placement = placement
+        share = getattr(self.inner, "share_hm", None)
+        if share is not None:
+            share(placement)
 
     def rank(self, state: PackingState) -> list[ObjectInstance]:
         raise TypeError(f"sequence policy {self.name!r} checks objects in the simulator: use rank_with_trials")
@@ -176,7 +209,7 @@ class CheckedSequence:
         for instance in candidates:
             if len(unstable) == self._config.heuristics.bestfit_checks:
                 break
-            choice = made[instance.instance_id] if made is not None else self._hm_choice(state.box_heightmap, instance)
+            choice = made[instance.instance_id] if made is not None else self._hm_choice(state, instance)
             if choice is None:
                 continue  # no legal placement: the episode leaves it out
             position, quaternion = placement_pose(
@@ -193,8 +226,6 @@ class CheckedSequence:
             unstable.append(instance.instance_id)
         return ranked
 
-    def _hm_choice(self, box_heightmap: np.ndarray, instance: ObjectInstance) -> PlacementChoice | None:
+    def _hm_choice(self, state: PackingState, instance: ObjectInstance) -> PlacementChoice | None:
         """HM's placement of `instance`, None where it has no legal one."""
-        if instance.instance_id not in self._heightmaps:
-            self._heightmaps[instance.instance_id] = instance_heightmaps(instance, self._config)
-        return self._placement.choose(box_heightmap, self._heightmaps[instance.instance_id])
+        return self._placement.choose(state.box_heightmap, self._heightmaps.of(state, instance))

@@ -9,12 +9,15 @@ from __future__ import annotations
 
 from dataclasses import dataclass, field
 from functools import cached_property
-from typing import Iterable, Sequence
+from typing import TYPE_CHECKING, Iterable, Mapping, Sequence
 
 import numpy as np
 
 from packing_sim.object_model import ObjectInstance
 from packing_sim.object_views import square_principal_views
+
+if TYPE_CHECKING:
+    from packing_planner.geometry.object_heightmaps import OrientedHeightmaps
 
 
 def top_k_by_bbox(objects: Iterable[ObjectInstance], k: int | None) -> list[ObjectInstance]:
@@ -63,6 +66,8 @@ class PackingState:
     stable_flags: tuple[bool, ...] = ()  # one per placement made so far (in the box or not): stayed stable
     top_k: int | None = None  # how many candidates a learned manager chooses from; None: all
     views: ObjectViewCache | None = field(default=None, repr=False)
+    # the episode's per-orientation heightmaps of its objects, by instance id (None: policies compute their own)
+    heightmaps: Mapping[int, Sequence[OrientedHeightmaps]] | None = field(default=None, repr=False)
 
     @cached_property
     def candidates(self) -> tuple[Candidate, ...]:
