@@ -196,7 +196,10 @@ def test_nodes_declare_the_config_fields_they_read_as_parameters_with_overrides(
     assert timeout.double_value == 30.0
 
 
-@pytest.mark.parametrize(("method", "items", "seed"), [("stable-hm", 0, 0), ("random", 7, 3), ("packit", 0, 1)])
+@pytest.mark.parametrize(("method", "items", "seed"), [
+    ("stable-hm", 0, 0), ("random", 7, 3), ("packit", 0, 1),
+    ("bestfit-check+hm", 0, 2),  # objects checked through sim_node's packing/try_placement
+])
 def test_plan_packing_gives_the_placements_of_the_in_process_plan(suite, method, items, seed):
     spec = CaseSpec(mesh_paths=tuple(suite.mesh_paths), items=items, seed=seed)
     echoed, plans = [], []
@@ -322,7 +325,6 @@ PLAN_PROBLEMS = {
     "empty set": (dict(object_set="easy", items=3), "'easy' object set is empty"),
     "negative items": (dict(object_set="hard", items=-2), "items must be 0 or more"),
     "unknown method": (dict(object_set="hard", items=2, method="teleport"), "unknown method 'teleport'"),
-    "physics sequence teacher": (dict(object_set="hard", items=2, method="bestfit-check+hm"), "run it in-process"),
     "physics placement teacher": (dict(object_set="hard", items=2, method="bbox+hm-check"), "run it in-process"),
     "unknown set": (dict(object_set="medium"), "unknown object set 'medium'"),
     "names and paths": (dict(object_names=["ycb/003_cracker_box"], mesh_paths=["/tmp/x.stl"]), "one way only"),
@@ -358,6 +360,23 @@ def test_apply_placement_rejects_unknown_repeated_ids_and_bad_poses(suite):
     again = suite.call(ApplyPlacement, "/packing/apply_placement",
                        ApplyPlacement.Request(placement=placement(0, (0.1, 0.1, 0.0))))
     assert not again.success and "placed already" in again.message
+
+
+def test_try_placement_answers_what_apply_placement_will_and_leaves_the_scene_as_it_was(suite):
+    suite.reset(suite.mesh_paths[:2])
+    request = ApplyPlacement.Request(placement=placement(0, (0.2, 0.2, 0.0)))
+    tried = [suite.call(ApplyPlacement, "/packing/try_placement", request) for _ in range(2)]
+    assert all(answer.success and "tried; the scene is unchanged" in answer.message for answer in tried)
+    assert pose_values(tried[0].result.settled_pose) == pytest.approx(pose_values(tried[1].result.settled_pose))
+    applied = suite.call(ApplyPlacement, "/packing/apply_placement", request)
+    assert applied.success, applied.message
+    assert pose_values(applied.result.settled_pose) == pytest.approx(pose_values(tried[0].result.settled_pose),
+                                                                     abs=1e-9)
+    again = suite.call(ApplyPlacement, "/packing/try_placement", request)
+    assert not again.success and "placed already" in again.message
+    unknown = suite.call(ApplyPlacement, "/packing/try_placement",
+                         ApplyPlacement.Request(placement=placement(99, (0.2, 0.2, 0.0))))
+    assert not unknown.success and "object id 99 is not in the current scene" in unknown.message
 
 
 def test_packing_call_prints_the_response_as_yaml(suite):

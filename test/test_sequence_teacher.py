@@ -322,3 +322,24 @@ def test_bestfit_uses_the_episodes_heightmaps_and_shares_hm_with_the_placement(m
     assert len(searched) == 3  # one HM search per scored object
     choice = placement.choose(state.box_heightmap, maps[first.instance_id])  # the episode's placement of it
     assert len(searched) == 3 and choice is sequence.choices[first.instance_id]
+
+
+def test_an_object_whose_trial_fails_in_the_engine_counts_as_unstable(model_factory):
+    from packing_sim.simulator import SimulationError
+
+    from packing_planner.policies.sequence import BoundingBoxSequence
+    from packing_planner.policies.sequence_teachers import CheckedSequence
+
+    class FailingFirst(ScriptedTrials):
+        def try_place(self, instance, position, quaternion):
+            if instance.instance_id == 0:
+                self.tried.append(0)
+                raise SimulationError("sim_node: broken mesh")
+            return super().try_place(instance, position, quaternion)
+
+    state = PackingState(hole_box(50, 0.1), three_cubes(model_factory), 0.0)
+    trials = FailingFirst(stable_ids={1, 2})
+    checked = CheckedSequence(BoundingBoxSequence(), PackingConfig(heuristics=HeuristicConfig(bestfit_checks=3)),
+                              "bbox-check")
+    assert [obj.instance_id for obj in checked.rank_with_trials(state, trials)] == [1, 2, 0]
+    assert trials.tried == [0, 1]

@@ -1,4 +1,4 @@
-"""sim_node: the PyBullet packing scene behind two ROS services.
+"""sim_node: the PyBullet packing scene behind ROS services.
 
 Services
   packing/reset_scene       packing_msgs/srv/ResetScene: build the named case, empty the
@@ -8,6 +8,9 @@ Services
   packing/apply_placement   packing_msgs/srv/ApplyPlacement: drop one object of the
                             scene at a planned pose, let it settle, answer the settled
                             pose and the new box heightmap
+  packing/try_placement     packing_msgs/srv/ApplyPlacement: what apply_placement would answer
+                            for an object not placed yet, with the scene left as it was
+                            (the physics check of sequence teachers such as sp-check)
   packing/release_scene     packing_msgs/srv/ReleaseScene: end a plan's hold on the scene
 A reset `with_arm` (plan_packing's closed loop) has every placement carried out by the
 simulated UR5 (packing_sim.execution); one out of its reach is refused. A reset with a
@@ -171,12 +174,27 @@ class PackingScene:
         `scene_id` (ResetScene's answer) must name the current scene when given,
         and while a plan holds the scene.
         """
+        scene = self._unplaced_object_scene("place an object", object_id, scene_id)
+        scene.applied.add(object_id)
+        placer = scene.arm or scene.simulator  # the arm raises SimulationError for a placement out of its reach
+        outcome = placer.place(scene.instances[object_id], position, quaternion)
+        return outcome, scene.simulator.scan_heightmap()
+
+    def try_place(
+        self, object_id: int, position: np.ndarray, quaternion: tuple, scene_id: str = ""
+    ) -> tuple[PlacementOutcome, np.ndarray]:
+        """What apply() would give (the object dropped by itself, no arm), with the scene left unchanged."""
+        scene = self._unplaced_object_scene("try a placement", object_id, scene_id)
+        return scene.simulator.try_place(scene.instances[object_id], position, quaternion)
+
+    def _unplaced_object_scene(self, action: str, object_id: int, scene_id: str) -> Scene:
+        """The current scene, checked for a call about `object_id` naming `scene_id`; SceneError saying what is off."""
         scene = self.scene
         if scene is None:
             raise SceneError("no scene yet: call packing/reset_scene first")
         if scene_id and scene_id != scene.scene_id:
             raise SceneError(f"scene {scene_id!r} was replaced by a reset; this placement is for a scene gone")
-        self.check_not_held("place an object", scene_id)
+        self.check_not_held(action, scene_id)
         if scene_id:
             scene.last_call = time.monotonic()
         if object_id not in scene.instances:
@@ -185,10 +203,7 @@ class PackingScene:
             )
         if object_id in scene.applied:
             raise SceneError(f"object {object_id} was placed already; reset the scene to place it again")
-        scene.applied.add(object_id)
-        placer = scene.arm or scene.simulator  # the arm raises SimulationError for a placement out of its reach
-        outcome = placer.place(scene.instances[object_id], position, quaternion)
-        return outcome, scene.simulator.scan_heightmap()
+        return scene
 
     def arm_collisions(self) -> list[str]:
         """The collisions of the arm's last placement (closed loop), else none."""
@@ -224,9 +239,12 @@ class SimNode(Node):
         self.catalog_publisher = self.create_publisher(ObjectCatalog, "packing/object_catalog", LATCHED_QOS)
         self.create_service(ResetScene, "packing/reset_scene", self.on_reset_scene)
         self.create_service(ApplyPlacement, "packing/apply_placement", self.on_apply_placement)
+        self.create_service(ApplyPlacement, "packing/try_placement", self.on_try_placement)
         self.create_service(ReleaseScene, "packing/release_scene", self.on_release_scene)
         self.heightmap_publisher.publish(self._heightmap_image(self.scene.box_heightmap()))
-        self.get_logger().info("ready: packing/reset_scene, packing/apply_placement, packing/release_scene")
+        self.get_logger().info(
+            "ready: packing/reset_scene, packing/apply_placement, packing/try_placement, packing/release_scene"
+        )
 
     def _heightmap_image(self, heightmap: np.ndarray) -> Image:
         return heightmap_to_image(heightmap, BOX_FRAME, self.get_clock().now())
@@ -285,6 +303,28 @@ class SimNode(Node):
         position, quaternion = msg_to_pose(placement.pose)
         with self.scene_lock:
             outcome, heightmap = self.scene.apply(placement.object_id, position, quaternion, request.scene_id)
+        self._answer_placement(response, placement, outcome, heightmap)
+        collisions = self.scene.arm_collisions()
+        if collisions:
+            response.message += f"; arm collisions: {'; '.join(collisions)}"
+        self.heightmap_publisher.publish(response.box_heightmap)
+        return response
+
+    @service_callback("try_placement", APPLY_ERRORS)
+    def on_try_placement(
+        self, request: ApplyPlacement.Request, response: ApplyPlacement.Response
+    ) -> ApplyPlacement.Response:
+        placement = request.placement
+        position, quaternion = msg_to_pose(placement.pose)
+        with self.scene_lock:
+            outcome, heightmap = self.scene.try_place(placement.object_id, position, quaternion, request.scene_id)
+        self._answer_placement(response, placement, outcome, heightmap)
+        response.message += " (tried; the scene is unchanged)"
+        return response
+
+    def _answer_placement(self, response: ApplyPlacement.Response, placement, outcome: PlacementOutcome,
+                          heightmap: np.ndarray) -> None:
+        """Fill an ApplyPlacement answer: the placement with its outcome and the box heightmap after it."""
         result = placement
         result.settled_pose = pose_to_msg(outcome.settled_position, outcome.settled_quaternion)
         result.stable = bool(outcome.stable)
@@ -294,11 +334,6 @@ class SimNode(Node):
         response.settle_time = float(outcome.settle_time)
         response.success = True
         response.message = "stable" if outcome.stable else ("unstable" if outcome.inside_box else "not inside the box")
-        collisions = self.scene.arm_collisions()
-        if collisions:
-            response.message += f"; arm collisions: {'; '.join(collisions)}"
-        self.heightmap_publisher.publish(response.box_heightmap)
-        return response
 
     @service_callback("release_scene", (SceneError,))
     def on_release_scene(

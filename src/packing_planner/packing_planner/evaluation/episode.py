@@ -250,7 +250,7 @@ def _rank(sequence: SequencePolicy | TrialSequencePolicy, state: PackingState,
         return sequence.rank(state)
     if not hasattr(simulator, "try_place"):
         raise ValueError(f"sequence policy {sequence.name!r} checks objects in physics: it needs the in-process "
-                         "simulator (packing plan or benchmark), not a remote one")
+                         "simulator (packing plan or benchmark) or sim_node's packing/try_placement")
     return sequence.rank_with_trials(state, simulator)
 
 

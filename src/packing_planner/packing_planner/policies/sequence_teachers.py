@@ -21,12 +21,13 @@ teacher scores (minus the ratio, higher is better) for the labeller.
 `bestfit-check` (and `sp-check`, the learned manager's order): bestfit whose
 first `heuristics.bestfit_checks` objects, best score first, have their best HM
 placement tried in the simulator (PackingSimulator.try_place: settle, scan,
-undo): the first one that settles stable goes first, and those tried before
-it that did not go last (in the scores, their score minus UNSTABLE_PENALTY:
-below every untried object). When none settles stable the inner ranking
+undo; over ROS sim_node's packing/try_placement): the first one that settles
+stable goes first, and those tried before it that did not (or whose trial
+failed in the engine) go last (in the scores, their score minus
+UNSTABLE_PENALTY: below every untried object). When none settles stable the inner ranking
 stands. The check is about HM's placement, so it is exact with HM placement
-(`bestfit-check+hm`). It needs the in-process simulator, like the worker's
-physics teachers.
+(`bestfit-check+hm`). It needs a simulator that can try placements: the
+in-process one, or sim_node's over ROS (plan_packing).
 """
 from __future__ import annotations
 
@@ -35,7 +36,8 @@ from typing import Sequence
 
 import numpy as np
 
-from packing_sim.object_model import ObjectInstance
+from packing_sim.object_model import MeshError, ObjectInstance
+from packing_sim.simulator import SimulationError
 
 from packing_planner.geometry.box_heightmap import place_on_heightmap
 from packing_planner.geometry.object_heightmaps import OrientedHeightmaps, instance_heightmaps
@@ -215,7 +217,11 @@ class CheckedSequence:
             position, quaternion = placement_pose(
                 choice.heightmaps, choice.row, choice.col, choice.z, self._config.box.pixel_size
             )
-            outcome, _ = trials.try_place(instance, position, quaternion)
+            try:
+                outcome, _ = trials.try_place(instance, position, quaternion)
+            except (MeshError, SimulationError):  # cannot be checked: counts as unstable; the episode may still try it
+                unstable.append(instance.instance_id)
+                continue
             if outcome.stable:
                 for key in unstable:
                     if key in self.scores:

@@ -46,7 +46,7 @@ class NodeSpec:
 
 NODES = (
     NodeSpec("sim_node", "packing_sim.sim_node",
-             ("packing/reset_scene", "packing/apply_placement", "packing/release_scene")),
+             ("packing/reset_scene", "packing/apply_placement", "packing/try_placement", "packing/release_scene")),
     NodeSpec("worker_node", "packing_planner.ros.worker_node", ("packing/plan_placement",)),
     NodeSpec("manager_node", "packing_planner.ros.manager_node", ("plan_packing", "packing/select_object")),
 )
@@ -55,6 +55,7 @@ ACTION_TYPES = {"execute_plan": "ExecutePlan"}
 SERVICE_TYPES = {  # relative names, as the nodes create them
     "packing/reset_scene": "ResetScene",
     "packing/apply_placement": "ApplyPlacement",
+    "packing/try_placement": "ApplyPlacement",
     "packing/release_scene": "ReleaseScene",
     "packing/plan_placement": "PlanPlacement",
     "plan_packing": "PlanPacking",

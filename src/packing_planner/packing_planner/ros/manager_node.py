@@ -5,7 +5,10 @@ Services
                            named objects (holding it for this plan), then run the same
                            episode loop as `packing plan` (sequence policy here, placement
                            by worker_node, physics by sim_node); answers placements, metrics,
-                           unpacked ids and every object not planned with its reason
+                           unpacked ids and every object not planned with its reason. A
+                           sequence teacher that checks objects in physics (bestfit-check,
+                           sp-check) tries them through sim_node's packing/try_placement;
+                           the placement teachers (hm-check, hm-settled) run in-process only
   packing/select_object    packing_msgs/srv/SelectObject: the next object among candidates
                            (parameter sequence_policy, among the top_k largest bounding boxes)
 Action
@@ -23,7 +26,7 @@ All names are relative: `-r __ns:=/robot2` moves the whole suite.
 Parameters
   config_file and the fields of the config sections it reads (box, orientations, objective,
   heightmaps, heuristics, top_k, limits; see packing_sim.ros_config); sequence_policy
-  (bbox | volume | random | bestfit, or the learned sp); method (used when a request names none);
+  (select_object's: bbox | volume | random | bestfit, or the learned sp); method (used when a request names none);
   call_timeout (s, per placement or physics call); reset_timeout (s, scene reset: preprocesses
   meshes on a cold cache); manager_checkpoint (the checkpoint of a learned sequence_policy, read
   once at start; empty: a heuristic, or for sp the shipped packing_planner/checkpoints/manager.pt).
@@ -73,6 +76,7 @@ from packing_planner.policies.base import SequencePolicy
 from packing_planner.policies.methods import (
     BEST_HEURISTIC,
     CheckpointError,
+    SEQUENCES,
     NodePolicies,
     UnknownMethodError,
     method_parts,
@@ -124,12 +128,11 @@ def checked_plan_request(request, default_method: str, config: PackingConfig) ->
         check_case_spec(spec, config.limits)
     except (UnknownMethodError, CaseSpecError) as err:
         raise PlanRequestError(str(err)) from err
-    for role, name, served in (("sequence", sequence, node_sequences()), ("placement", placement, node_placements())):
-        if name not in served:
-            raise PlanRequestError(
-                f"{role} policy {name!r} checks its choices in the simulator, which the nodes reach only as a "
-                "remote service: run it in-process (packing plan / packing benchmark)"
-            )
+    if placement not in node_placements():
+        raise PlanRequestError(
+            f"placement policy {placement!r} checks its candidates in the simulator, which worker_node cannot "
+            "reach: run it in-process (packing plan / packing benchmark)"
+        )
     if not (math.isfinite(request.time_budget) and request.time_budget >= 0):
         raise PlanRequestError(
             f"time_budget must be 0 (none) or a positive number of seconds, got {request.time_budget}")
@@ -198,7 +201,12 @@ class ManagerNode(Node):
         checkpoint = declare_node_parameter(
             self, "manager_checkpoint", "", "checkpoint of a learned sequence_policy (read once at start)"
         )
-        self.sequences = NodePolicies("sequence", node_sequences(), self.sequence_name, checkpoint)
+        if self.sequence_name in SEQUENCES and self.sequence_name not in node_sequences():
+            raise UnknownMethodError(
+                f"sequence_policy {self.sequence_name!r} checks objects in physics, which select_object has no "
+                f"scene for: use one of {', '.join(node_sequences())} (a plan may still name it)"
+            )
+        self.sequences = NodePolicies("sequence", SEQUENCES, self.sequence_name, checkpoint)
         self.sequence_policy = self.sequences.factory(self.sequence_name)(self.config, 0)
         self.default_method = declare_node_parameter(self, "method", BEST_HEURISTIC, "method when a request names none")
         self.call_timeout = float(declare_node_parameter(
@@ -211,6 +219,9 @@ class ManagerNode(Node):
         self.reset_caller = ServiceCaller(self, ResetScene, "packing/reset_scene", "sim_node", reset_timeout, group)
         self.apply_caller = ServiceCaller(
             self, ApplyPlacement, "packing/apply_placement", "sim_node", self.call_timeout, group
+        )
+        self.try_caller = ServiceCaller(
+            self, ApplyPlacement, "packing/try_placement", "sim_node", self.call_timeout, group, idempotent=True
         )
         self.release_caller = ServiceCaller(
             self, ReleaseScene, "packing/release_scene", "sim_node", RELEASE_TIMEOUT, group
@@ -292,7 +303,7 @@ class ManagerNode(Node):
         """Check and plan a PlanPacking request or Pack goal, publish it; None when another plan runs."""
         if not self.planning.acquire(blocking=False):
             return None
-        callers = (self.reset_caller, self.worker_caller, self.apply_caller)
+        callers = (self.reset_caller, self.worker_caller, self.apply_caller, self.try_caller)
         for caller in callers:
             caller.reset_statistics()
         try:
@@ -339,7 +350,8 @@ class ManagerNode(Node):
             except CheckpointError as err:
                 raise PlanRequestError(str(err)) from err
             simulator = RemoteSimulator(
-                self.apply_caller, image_to_heightmap(scene.box_heightmap), objects, scene.scene_id, cancellation
+                self.apply_caller, image_to_heightmap(scene.box_heightmap), objects, scene.scene_id, cancellation,
+                trials=self.try_caller,
             )
             placer = RemotePlacer(self.worker_caller, objects, placement_name, spec.seed, uuid.uuid4().hex,
                                   cancellation)

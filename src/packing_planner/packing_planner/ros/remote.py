@@ -2,7 +2,8 @@
 
 The manager runs the same `run_episode` loop as `packing plan`, with placement
 decided by worker_node (packing/plan_placement) and physics done by sim_node
-(packing/apply_placement). Every call has a timeout; a node that does not
+(packing/apply_placement; packing/try_placement for sequence teachers that
+check objects in physics). Every call has a timeout; a node that does not
 answer raises RemoteCallError naming it, an EpisodeInterrupted: the episode
 ends with the placements made so far instead of waiting on a dead node. A
 call also ends early when its Cancellation is set (a cancelled goal, the node
@@ -236,17 +237,34 @@ class RemotePlacer:
 
 
 class RemoteSimulator:
-    """EpisodeSimulator: physics by sim_node; scan_heightmap gives the heightmap of its last answer."""
+    """EpisodeSimulator: physics by sim_node; scan_heightmap gives the heightmap of its last answer.
+
+    With `trials` (a caller of packing/try_placement) it is also the PlacementTrials
+    of a sequence teacher that checks objects in physics (bestfit-check, sp-check).
+    """
 
     def __init__(self, sim: ServiceCaller, box_heightmap: np.ndarray, objects: dict[int, ObjectViews],
-                 scene_id: str, cancellation: Cancellation) -> None:
+                 scene_id: str, cancellation: Cancellation, trials: ServiceCaller | None = None) -> None:
         self.sim = sim
+        self.trials = trials
         self.objects = objects
         self.scene_id = scene_id  # the held scene these placements are for
         self.cancellation = cancellation
         self._box_heightmap = box_heightmap
 
     def place(self, instance: ObjectInstance, position: np.ndarray, quaternion) -> PlacementOutcome:
+        outcome, self._box_heightmap = self._call(self.sim, instance, position, quaternion)
+        return outcome
+
+    def try_place(self, instance: ObjectInstance, position: np.ndarray,
+                  quaternion) -> tuple[PlacementOutcome, np.ndarray]:
+        """sim_node's outcome of the placement and the box after it, the scene left as it was."""
+        if self.trials is None:
+            raise ValueError("this RemoteSimulator has no packing/try_placement caller: give it `trials`")
+        return self._call(self.trials, instance, position, quaternion)
+
+    def _call(self, caller: ServiceCaller, instance: ObjectInstance, position: np.ndarray,
+              quaternion) -> tuple[PlacementOutcome, np.ndarray]:
         catalog_entry = self.objects[instance.instance_id]
         request = ApplyPlacement.Request()
         request.placement = Placement(
@@ -254,13 +272,12 @@ class RemoteSimulator:
             scale=catalog_entry.scale, pose=pose_to_msg(position, quaternion),
         )
         request.scene_id = self.scene_id
-        response = self.sim.call(request, cancellation=self.cancellation)
+        response = caller.call(request, cancellation=self.cancellation)
         if not response.success:
             raise RemoteSimulationError(f"sim_node: {response.message}")
-        self._box_heightmap = image_to_heightmap(response.box_heightmap)
         settled_position, settled_quaternion = msg_to_pose(response.result.settled_pose)
         planned_position, planned_quaternion = msg_to_pose(request.placement.pose)
-        return PlacementOutcome(
+        outcome = PlacementOutcome(
             settled_position=settled_position,
             settled_quaternion=np.asarray(settled_quaternion),
             position_error=float(np.linalg.norm(settled_position - planned_position)),
@@ -269,6 +286,7 @@ class RemoteSimulator:
             inside_box=bool(response.result.inside_box),
             settle_time=float(response.settle_time),
         )
+        return outcome, image_to_heightmap(response.box_heightmap)
 
     def scan_heightmap(self) -> np.ndarray:
         return self._box_heightmap
