@@ -19,7 +19,7 @@ from packing_sim.config import ConfigError
 
 from packing_planner.settings import PackingConfig, load_config
 from packing_planner.policies.methods import (
-    BEST_HEURISTIC,
+    DEFAULT_METHOD,
     UnknownMethodError,
     method_factories,
     node_placements,
@@ -353,7 +353,7 @@ def _add_ros_parsers(sub) -> None:
         p.add_argument("--objects", nargs="+", metavar="NAME", help="pool model names, e.g. ycb/024_bowl")
         p.add_argument("--mesh-paths", nargs="+", metavar="PATH", help="mesh files to pack instead of pool objects")
         p.add_argument("--mesh-scale", type=float, default=1.0, help="factor to metres of --mesh-paths files")
-        p.add_argument("--method", default=BEST_HEURISTIC)
+        p.add_argument("--method", default=DEFAULT_METHOD)
 
     p = sub.add_parser("call", help="call plan_packing or reset_scene and print the response as YAML")
     p.add_argument("service", choices=("plan_packing", "reset_scene"))
@@ -400,7 +400,7 @@ def build_parser() -> argparse.ArgumentParser:
     p.add_argument("--set", default="easy", choices=("easy", "hard", "all"))
     p.add_argument("--items", type=int, default=50)
     p.add_argument("--seed", type=int, default=0)
-    p.add_argument("--method", default=BEST_HEURISTIC)
+    p.add_argument("--method", default=DEFAULT_METHOD)
     p.add_argument("--manager-checkpoint",
                    help="checkpoint of a learned sequence policy (sp: the shipped one if none; heuristics take none)")
     p.add_argument("--worker-checkpoint",
@@ -486,7 +486,7 @@ def build_parser() -> argparse.ArgumentParser:
     p.add_argument("--config")
     p.add_argument("--items", type=int, default=50)
     p.add_argument("--seed", type=int, default=0)
-    p.add_argument("--method", default=BEST_HEURISTIC)
+    p.add_argument("--method", default=DEFAULT_METHOD)
     p.set_defaults(func=_ros_errors(cmd_demo))
     _add_ros_parsers(sub)
     return parser

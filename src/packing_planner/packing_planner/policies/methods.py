@@ -114,7 +114,7 @@ def node_sequences() -> dict[str, PolicyKind[SequencePolicy]]:
     """The sequence policies the manager node serves: all but the physics teachers (they need the simulator)."""
     return {name: kind for name, kind in SEQUENCES.items() if not kind.needs_simulator}
 
-BEST_HEURISTIC = "volume+hm"  # the demo's and the nodes' default: the highest J without physics (README Results)
+DEFAULT_METHOD = "sp-check+hm"  # the demo's and the nodes' default: the highest J measured ("The learned manager")
 
 METHODS: dict[str, tuple[str, str]] = {
     "random": ("random", "random"),

@@ -20,14 +20,14 @@ from packing_sim.case_spec import CaseSpec, build_case
 from packing_planner.settings import PackingConfig, load_config
 
 from packing_planner.ros.bringup import Bringup
-from packing_planner.policies.methods import BEST_HEURISTIC
+from packing_planner.policies.methods import DEFAULT_METHOD
 from packing_planner.evaluation.planning import write_plan_json
 from packing_planner.ros.client_tools import ClientSession, RosCliError, spec_request
 
 PLAN_TIMEOUT = 1800.0  # s: a cold preprocessing cache makes the first scene slow
 
 
-def run_ros_demo(out_dir: str | Path, items: int = 50, seed: int = 0, method: str = BEST_HEURISTIC,
+def run_ros_demo(out_dir: str | Path, items: int = 50, seed: int = 0, method: str = DEFAULT_METHOD,
                  config_file: str | None = None, out: TextIO = sys.stdout) -> dict[str, Path]:
     """Plan `items` easy objects over ROS and execute the plan with the arm; the files written under out_dir."""
     from packing_msgs.srv import PlanPacking

@@ -74,7 +74,7 @@ from packing_planner.evaluation.episode import run_episode
 from packing_planner.geometry.box_heightmap import HeightmapError, validate_heightmap
 from packing_planner.policies.base import SequencePolicy
 from packing_planner.policies.methods import (
-    BEST_HEURISTIC,
+    DEFAULT_METHOD,
     CheckpointError,
     SEQUENCES,
     NodePolicies,
@@ -208,7 +208,7 @@ class ManagerNode(Node):
             )
         self.sequences = NodePolicies("sequence", SEQUENCES, self.sequence_name, checkpoint)
         self.sequence_policy = self.sequences.factory(self.sequence_name)(self.config, 0)
-        self.default_method = declare_node_parameter(self, "method", BEST_HEURISTIC, "method when a request names none")
+        self.default_method = declare_node_parameter(self, "method", DEFAULT_METHOD, "method when a request names none")
         self.call_timeout = float(declare_node_parameter(
             self, "call_timeout", 30.0, "s, per placement or physics call"
         ))
