@@ -73,7 +73,24 @@ def test_without_a_stable_candidate_the_teachers_fall_back_to_hm(teacher):
     assert np.argmax(choice.candidates.score) == 0
 
 
-def test_teachers_need_the_simulator_and_the_worker_node_does_not_serve_them():
+def test_a_trial_that_fails_in_the_engine_counts_as_unstable():
+    from packing_sim.simulator import SimulationError
+
+    class FailingFirst(ScriptedTrials):
+        def try_place(self, instance, position, quaternion):
+            if not self.calls:
+                self.calls.append(np.asarray(position))
+                raise SimulationError("sim_node: broken mesh")
+            return super().try_place(instance, position, quaternion)
+
+    box, maps = _scene()
+    trials = FailingFirst(stable={1})
+    choice = CheckedHM(BOX, HEURISTICS).choose_with_trials(box, maps, None, trials)
+    ranking = _hm_ranking(box, maps)
+    assert (choice.row, choice.col) == (ranking.row[1], ranking.col[1]) and len(trials.calls) == 2
+
+
+def test_teachers_need_a_simulator_and_are_no_worker_node_default():
     policy = make_method("bbox+hm-check", PackingConfig())[1]
     with pytest.raises(ValueError, match="give it the simulator"):
         PolicyPlacer(policy, {}, BOX.pixel_size)

@@ -142,7 +142,7 @@ def test_the_shared_service_handler_answers_request_errors_and_logs_internal_one
 
 
 def test_the_worker_reads_its_checkpoint_once_at_start(monkeypatch, tmp_path):
-    from packing_planner.policies.methods import PLACEMENTS, CheckpointError, PolicyKind
+    from packing_planner.policies.methods import PLACEMENTS, CheckpointError, PolicyKind, UnknownMethodError
     from packing_planner.ros.worker_node import PlacementRequestError, PlacementWorker
 
     loads = []
@@ -160,6 +160,8 @@ def test_the_worker_reads_its_checkpoint_once_at_start(monkeypatch, tmp_path):
     plain = PlacementWorker(PackingConfig(), "hm", checkpoint="")
     with pytest.raises(PlacementRequestError, match="'fake' is learned"):
         plain.policy("fake", 0, "")
+    with pytest.raises(UnknownMethodError, match="'hm-check' checks candidates in physics"):
+        PlacementWorker(PackingConfig(), "hm-check")
 
 
 def test_select_object_chooses_among_the_episodes_top_k(tiny_instances):
@@ -198,7 +200,7 @@ def test_nodes_declare_the_config_fields_they_read_as_parameters_with_overrides(
 
 @pytest.mark.parametrize(("method", "items", "seed"), [
     ("stable-hm", 0, 0), ("random", 7, 3), ("packit", 0, 1),
-    ("bestfit-check+hm", 0, 2),  # objects checked through sim_node's packing/try_placement
+    ("bestfit-check+hm", 0, 2), ("bbox+hm-check", 0, 3),  # checked through sim_node's packing/try_placement
 ])
 def test_plan_packing_gives_the_placements_of_the_in_process_plan(suite, method, items, seed):
     spec = CaseSpec(mesh_paths=tuple(suite.mesh_paths), items=items, seed=seed)
@@ -305,6 +307,20 @@ def test_worker_rejects_unknown_policies_and_unreadable_meshes(suite):
     assert not response.success and "/nonexistent/mesh.obj" in response.message
 
 
+def test_worker_tries_a_physics_teachers_candidates_in_the_named_scene_only(suite):
+    scene = suite.reset(suite.mesh_paths[:1])
+    entry = without_views(scene.catalog.objects[0])
+    request = PlanPlacement.Request(box_heightmap=box_image(), object=entry, placement_policy="hm-check")
+    without_scene = suite.call(PlanPlacement, "/packing/plan_placement", request)
+    assert not without_scene.success and "name sim_node's scene in scene_id" in without_scene.message
+    request.scene_id = scene.scene_id
+    checked = suite.call(PlanPlacement, "/packing/plan_placement", request)
+    assert checked.success and checked.found, checked.message
+    applied = suite.call(ApplyPlacement, "/packing/apply_placement", ApplyPlacement.Request(
+        placement=checked.placement, scene_id=scene.scene_id))
+    assert applied.success and applied.result.stable, applied.message  # the worker's trial left the object out
+
+
 @pytest.mark.parametrize("problem", sorted(MALFORMED_HEIGHTMAPS))
 def test_select_object_rejects_a_malformed_heightmap_and_answers_the_next_request(suite, problem):
     make_image, message = MALFORMED_HEIGHTMAPS[problem]
@@ -325,7 +341,6 @@ PLAN_PROBLEMS = {
     "empty set": (dict(object_set="easy", items=3), "'easy' object set is empty"),
     "negative items": (dict(object_set="hard", items=-2), "items must be 0 or more"),
     "unknown method": (dict(object_set="hard", items=2, method="teleport"), "unknown method 'teleport'"),
-    "physics placement teacher": (dict(object_set="hard", items=2, method="bbox+hm-check"), "run it in-process"),
     "unknown set": (dict(object_set="medium"), "unknown object set 'medium'"),
     "names and paths": (dict(object_names=["ycb/003_cracker_box"], mesh_paths=["/tmp/x.stl"]), "one way only"),
     "negative time budget": (dict(object_set="hard", time_budget=-1.0), "time_budget"),

@@ -48,7 +48,7 @@ class PolicyKind(Generic[P]):
 
     build: Callable[[PackingConfig, int, Any], P]  # model: what load returned, None for a heuristic
     load: Callable[[Path], Any] | None = None  # reads a checkpoint file; None: a heuristic (takes none)
-    needs_simulator: bool = False  # checks candidates in physics: in-process only (benchmark, plan)
+    needs_simulator: bool = False  # checks its choices in physics: needs a simulator that tries placements
     teacher: bool = False  # a sequence teacher: keeps per-object scores a manager is distilled from
     shipped: Path | None = None  # the committed checkpoint a learned policy loads when given none
 
@@ -106,12 +106,12 @@ PLACEMENTS: dict[str, PolicyKind[PlacementPolicy]] = {
 }
 
 def node_placements() -> dict[str, PolicyKind[PlacementPolicy]]:
-    """The placement policies the worker node serves: all but the physics teachers (they need the simulator)."""
+    """The placement policies that need no simulator (a worker node's default; a request with a scene may name any)."""
     return {name: kind for name, kind in PLACEMENTS.items() if not kind.needs_simulator}
 
 
 def node_sequences() -> dict[str, PolicyKind[SequencePolicy]]:
-    """The sequence policies the manager node serves: all but the physics teachers (they need the simulator)."""
+    """The sequence policies that need no simulator (select_object's; a plan may name any)."""
     return {name: kind for name, kind in SEQUENCES.items() if not kind.needs_simulator}
 
 DEFAULT_METHOD = "sp-check+hm"  # the demo's and the nodes' default: the highest J measured ("The learned manager")

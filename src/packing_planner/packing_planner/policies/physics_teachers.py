@@ -8,21 +8,25 @@ them in physics (PackingSimulator.try_place: settle, scan, undo):
 - `hm-settled`: among the stable ones, the lowest heightmap sum *after
   settling* (HM's objective measured on the outcome), bottom-left tie-break.
 
-When none of the tried candidates is stable both fall back to HM's own choice.
-They need the in-process simulator (the benchmark and `packing plan`), and
-cost one settle per tried candidate. The action keeps the tried candidates with
+When none of the tried candidates is stable both fall back to HM's own choice;
+a trial that fails in the engine counts as unstable. They need a simulator
+that can try placements (in-process, or over ROS sim_node's
+packing/try_placement in the plan's scene), and cost one settle per tried
+candidate. The action keeps the tried candidates with
 the teacher's scores (higher is better, the choice first in score order):
 what a student is distilled from.
 """
 from __future__ import annotations
 
+import math
 from dataclasses import dataclass, replace
 from typing import Sequence
 
 import numpy as np
 
 from packing_sim.config import BoxSpec
-from packing_sim.object_model import ObjectInstance
+from packing_sim.object_model import MeshError, ObjectInstance
+from packing_sim.simulator import SimulationError
 
 from packing_planner.geometry.landing import placement_pose
 from packing_planner.geometry.object_heightmaps import OrientedHeightmaps
@@ -69,7 +73,11 @@ class _PhysicsCheckedHM(HeightmapMinimization):
             position, quaternion = placement_pose(
                 choice.heightmaps, choice.row, choice.col, choice.z, self._box.pixel_size
             )
-            outcome, settled = trials.try_place(instance, position, quaternion)
+            try:
+                outcome, settled = trials.try_place(instance, position, quaternion)
+            except (MeshError, SimulationError):  # cannot be checked: counts as unstable
+                tried.append(_Trial(choice, False, math.inf))
+                continue
             tried.append(_Trial(choice, bool(outcome.stable), float(np.sum(settled, dtype=np.float64)) * pixel_area))
             if self._done(tried):
                 break

@@ -6,9 +6,9 @@ Services
                            episode loop as `packing plan` (sequence policy here, placement
                            by worker_node, physics by sim_node); answers placements, metrics,
                            unpacked ids and every object not planned with its reason. A
-                           sequence teacher that checks objects in physics (bestfit-check,
-                           sp-check) tries them through sim_node's packing/try_placement;
-                           the placement teachers (hm-check, hm-settled) run in-process only
+                           physics teacher (sequence: bestfit-check, sp-check; placement:
+                           hm-check, hm-settled) tries its choices in the plan's scene
+                           through sim_node's packing/try_placement
   packing/select_object    packing_msgs/srv/SelectObject: the next object among candidates
                            (parameter sequence_policy, among the top_k largest bounding boxes)
 Action
@@ -80,7 +80,6 @@ from packing_planner.policies.methods import (
     NodePolicies,
     UnknownMethodError,
     method_parts,
-    node_placements,
     node_sequences,
 )
 from packing_planner.policies.state import ObjectViewCache, PackingState, top_k_by_bbox
@@ -90,6 +89,7 @@ from packing_planner.ros.remote import (
     RemotePlacer,
     RemoteRequestError,
     RemoteSimulator,
+    RemoteTrials,
     ServiceCaller,
     catalog_instance,
 )
@@ -128,11 +128,6 @@ def checked_plan_request(request, default_method: str, config: PackingConfig) ->
         check_case_spec(spec, config.limits)
     except (UnknownMethodError, CaseSpecError) as err:
         raise PlanRequestError(str(err)) from err
-    if placement not in node_placements():
-        raise PlanRequestError(
-            f"placement policy {placement!r} checks its candidates in the simulator, which worker_node cannot "
-            "reach: run it in-process (packing plan / packing benchmark)"
-        )
     if not (math.isfinite(request.time_budget) and request.time_budget >= 0):
         raise PlanRequestError(
             f"time_budget must be 0 (none) or a positive number of seconds, got {request.time_budget}")
@@ -351,10 +346,10 @@ class ManagerNode(Node):
                 raise PlanRequestError(str(err)) from err
             simulator = RemoteSimulator(
                 self.apply_caller, image_to_heightmap(scene.box_heightmap), objects, scene.scene_id, cancellation,
-                trials=self.try_caller,
+                trials=RemoteTrials(self.try_caller, objects, scene.scene_id, cancellation),
             )
             placer = RemotePlacer(self.worker_caller, objects, placement_name, spec.seed, uuid.uuid4().hex,
-                                  cancellation)
+                                  cancellation, scene_id=scene.scene_id)
             plan = PackingPlan(method=method, set_name=set_name_of(spec), seed=spec.seed,
                                items=len(case) + len(scene.skipped))
             plan.skipped = [{"object_id": -1, "name": item.name, "reason": item.reason} for item in scene.skipped]

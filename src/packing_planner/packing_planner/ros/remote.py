@@ -208,8 +208,9 @@ class RemotePlacer:
     """Placer: asks worker_node for each decision, sending the object's catalog entry."""
 
     def __init__(self, worker: ServiceCaller, objects: dict[int, ObjectViews], placement_policy: str, seed: int,
-                 episode_id: str, cancellation: Cancellation) -> None:
+                 episode_id: str, cancellation: Cancellation, scene_id: str = "") -> None:
         self.worker = worker
+        self.scene_id = scene_id  # sim_node's scene, where a physics teacher tries its candidates
         self.objects = objects
         self.placement_policy = placement_policy
         self.seed = seed
@@ -224,6 +225,7 @@ class RemotePlacer:
         request.placement_policy = self.placement_policy
         request.seed = self.seed
         request.episode_id = self.episode_id
+        request.scene_id = self.scene_id
         response = self.worker.call(request, cancellation=self.cancellation)
         if not response.success:
             raise RemoteRequestError(f"worker_node: {response.message}")
@@ -236,15 +238,57 @@ class RemotePlacer:
         )
 
 
+def _simulate(caller: ServiceCaller, entry: ObjectViews, scene_id: str, cancellation: Cancellation,
+              position: np.ndarray, quaternion) -> tuple[PlacementOutcome, np.ndarray]:
+    """sim_node's answer to one placement (packing/apply_placement or packing/try_placement) and the box after it."""
+    request = ApplyPlacement.Request()
+    request.placement = Placement(
+        object_id=entry.object_id, object_name=entry.name, mesh_path=entry.mesh_path, scale=entry.scale,
+        pose=pose_to_msg(position, quaternion),
+    )
+    request.scene_id = scene_id
+    response = caller.call(request, cancellation=cancellation)
+    if not response.success:
+        raise RemoteSimulationError(f"sim_node: {response.message}")
+    settled_position, settled_quaternion = msg_to_pose(response.result.settled_pose)
+    planned_position, planned_quaternion = msg_to_pose(request.placement.pose)
+    outcome = PlacementOutcome(
+        settled_position=settled_position,
+        settled_quaternion=np.asarray(settled_quaternion),
+        position_error=float(np.linalg.norm(settled_position - planned_position)),
+        angle_error=rotation_angle_between(planned_quaternion, settled_quaternion),
+        stable=bool(response.result.stable),
+        inside_box=bool(response.result.inside_box),
+        settle_time=float(response.settle_time),
+    )
+    return outcome, image_to_heightmap(response.box_heightmap)
+
+
+class RemoteTrials:
+    """PlacementTrials by sim_node's packing/try_placement: a placement's outcome, the scene left as it was."""
+
+    def __init__(self, caller: ServiceCaller, objects: dict[int, ObjectViews], scene_id: str,
+                 cancellation: Cancellation) -> None:
+        self.caller = caller
+        self.objects = objects
+        self.scene_id = scene_id
+        self.cancellation = cancellation
+
+    def try_place(self, instance: ObjectInstance, position: np.ndarray,
+                  quaternion) -> tuple[PlacementOutcome, np.ndarray]:
+        entry = self.objects[instance.instance_id]
+        return _simulate(self.caller, entry, self.scene_id, self.cancellation, position, quaternion)
+
+
 class RemoteSimulator:
     """EpisodeSimulator: physics by sim_node; scan_heightmap gives the heightmap of its last answer.
 
-    With `trials` (a caller of packing/try_placement) it is also the PlacementTrials
-    of a sequence teacher that checks objects in physics (bestfit-check, sp-check).
+    With `trials` (packing/try_placement) it is also the PlacementTrials of a
+    sequence teacher that checks objects in physics (bestfit-check, sp-check).
     """
 
     def __init__(self, sim: ServiceCaller, box_heightmap: np.ndarray, objects: dict[int, ObjectViews],
-                 scene_id: str, cancellation: Cancellation, trials: ServiceCaller | None = None) -> None:
+                 scene_id: str, cancellation: Cancellation, trials: RemoteTrials | None = None) -> None:
         self.sim = sim
         self.trials = trials
         self.objects = objects
@@ -253,7 +297,9 @@ class RemoteSimulator:
         self._box_heightmap = box_heightmap
 
     def place(self, instance: ObjectInstance, position: np.ndarray, quaternion) -> PlacementOutcome:
-        outcome, self._box_heightmap = self._call(self.sim, instance, position, quaternion)
+        entry = self.objects[instance.instance_id]
+        outcome, self._box_heightmap = _simulate(self.sim, entry, self.scene_id, self.cancellation, position,
+                                                 quaternion)
         return outcome
 
     def try_place(self, instance: ObjectInstance, position: np.ndarray,
@@ -261,32 +307,7 @@ class RemoteSimulator:
         """sim_node's outcome of the placement and the box after it, the scene left as it was."""
         if self.trials is None:
             raise ValueError("this RemoteSimulator has no packing/try_placement caller: give it `trials`")
-        return self._call(self.trials, instance, position, quaternion)
-
-    def _call(self, caller: ServiceCaller, instance: ObjectInstance, position: np.ndarray,
-              quaternion) -> tuple[PlacementOutcome, np.ndarray]:
-        catalog_entry = self.objects[instance.instance_id]
-        request = ApplyPlacement.Request()
-        request.placement = Placement(
-            object_id=instance.instance_id, object_name=catalog_entry.name, mesh_path=catalog_entry.mesh_path,
-            scale=catalog_entry.scale, pose=pose_to_msg(position, quaternion),
-        )
-        request.scene_id = self.scene_id
-        response = caller.call(request, cancellation=self.cancellation)
-        if not response.success:
-            raise RemoteSimulationError(f"sim_node: {response.message}")
-        settled_position, settled_quaternion = msg_to_pose(response.result.settled_pose)
-        planned_position, planned_quaternion = msg_to_pose(request.placement.pose)
-        outcome = PlacementOutcome(
-            settled_position=settled_position,
-            settled_quaternion=np.asarray(settled_quaternion),
-            position_error=float(np.linalg.norm(settled_position - planned_position)),
-            angle_error=rotation_angle_between(planned_quaternion, settled_quaternion),
-            stable=bool(response.result.stable),
-            inside_box=bool(response.result.inside_box),
-            settle_time=float(response.settle_time),
-        )
-        return outcome, image_to_heightmap(response.box_heightmap)
+        return self.trials.try_place(instance, position, quaternion)
 
     def scan_heightmap(self) -> np.ndarray:
         return self._box_heightmap

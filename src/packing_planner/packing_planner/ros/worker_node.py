@@ -7,12 +7,14 @@ Service
                            corner of the box, z up), or found=false when it fits nowhere
                            (an object larger than the box in every axis-aligned
                            orientation is answered so at once); a scale outside
-                           limits.min_scale..max_scale is refused
+                           limits.min_scale..max_scale is refused. The physics teachers
+                           (hm-check, hm-settled) try their candidates in the request's
+                           scene (scene_id) through sim_node's packing/try_placement
 Parameters
   config_file and the fields of the config sections it reads (box, orientations, heightmaps,
   heuristics, objective, limits; see packing_sim.ros_config);
-  placement_policy (hm | stable-hm | packit | random | random-legal, or a learned one): used when a
-  request names none; heightmap_cache_mb: megabytes of per-orientation object heightmaps kept (LRU);
+  placement_policy (hm | stable-hm | packit | random | random-legal | hm-j, or the learned pp): used
+  when a request names none; call_timeout (s, per physics trial); heightmap_cache_mb: megabytes of per-orientation object heightmaps kept (LRU);
   worker_checkpoint: the checkpoint of a learned placement_policy, read once at start (empty: a
   heuristic, or for pp the shipped packing_planner/checkpoints/worker.pt).
 """
@@ -23,7 +25,8 @@ from collections import OrderedDict
 
 import numpy as np
 from packing_msgs.msg import Placement
-from packing_msgs.srv import PlanPlacement
+from packing_msgs.srv import ApplyPlacement, PlanPlacement
+from rclpy.callback_groups import ReentrantCallbackGroup
 from rclpy.node import Node
 
 from packing_msgs_py import MessageValidationError, image_to_heightmap, pose_to_msg
@@ -38,7 +41,7 @@ from packing_planner.evaluation.episode import PlacementDecision, PolicyPlacer
 from packing_planner.geometry.box_heightmap import HeightmapError, validate_heightmap
 from packing_planner.geometry.object_heightmaps import OrientedHeightmaps, oriented_heightmaps
 from packing_planner.geometry.orientations import orientation_set
-from packing_planner.policies.base import PlacementPolicy
+from packing_planner.policies.base import PlacementPolicy, PlacementTrials
 from packing_planner.policies.methods import (
     PLACEMENTS,
     CheckpointError,
@@ -46,10 +49,18 @@ from packing_planner.policies.methods import (
     UnknownMethodError,
     node_placements,
 )
-from packing_planner.ros.remote import catalog_instance
+from packing_planner.ros.remote import (
+    Cancellation,
+    RemoteCallError,
+    RemoteTrials,
+    ServiceCaller,
+    catalog_instance,
+    without_views,
+)
 
 WORKER_SECTIONS = ("box", "orientations", "heightmaps", "heuristics", "objective", "limits")  # what it reads
 EPISODE_POLICIES = 16  # (episode, policy, seed) instances kept, so random draws continue per episode
+EXECUTOR_THREADS = 2  # a placement request, and the physics trials it waits for
 
 
 class PlacementRequestError(ValueError):
@@ -67,7 +78,12 @@ class PlacementWorker:
         self, config: PackingConfig, default_policy: str, cache_mb: float = 256.0, checkpoint: str | None = None
     ) -> None:
         self.config = config
-        self.policies = NodePolicies("placement", node_placements(), default_policy, checkpoint)
+        if default_policy in PLACEMENTS and default_policy not in node_placements():
+            raise UnknownMethodError(
+                f"placement_policy {default_policy!r} checks candidates in physics, which a request without a "
+                f"scene cannot give it: use one of {', '.join(node_placements())} (a request may still name it)"
+            )
+        self.policies = NodePolicies("placement", PLACEMENTS, default_policy, checkpoint)
         self.cache_bytes = max(0.0, cache_mb) * 1e6
         self._orientations = orientation_set(config.orientations)
         self._heightmaps: OrderedDict[tuple[str, float], list[OrientedHeightmaps]] = OrderedDict()
@@ -75,18 +91,25 @@ class PlacementWorker:
 
     def decide(
         self, box_heightmap: np.ndarray, instance: ObjectInstance, center_of_mass: np.ndarray, policy_name: str,
-        seed: int, episode_id: str,
+        seed: int, episode_id: str, trials: PlacementTrials | None = None,
     ) -> PlacementDecision | None:
         """The policy's placement of `instance` on a validated box heightmap (None: nowhere legal).
 
         center_of_mass: of the scaled instance, canonical frame, as the catalog gives it.
+        `trials`: where a physics teacher tries its candidates (the request's scene).
         """
-        policy = self.policy(policy_name or self.policies.default, seed, episode_id)
+        name = policy_name or self.policies.default
+        policy = self.policy(name, seed, episode_id)
+        if hasattr(policy, "choose_with_trials") and trials is None:
+            raise PlacementRequestError(
+                f"placement policy {name!r} checks its candidates in physics: name sim_node's scene in scene_id "
+                "(ResetScene's answer; plan_packing sends it)"
+            )
         self.check_size(instance)
         if not fits_the_box(instance.extents, self.config.box):
             return None
         maps = {instance.instance_id: self.heightmaps(instance, center_of_mass)}
-        return PolicyPlacer(policy, maps, self.config.box.pixel_size).decide(box_heightmap, instance)
+        return PolicyPlacer(policy, maps, self.config.box.pixel_size, trials).decide(box_heightmap, instance)
 
     def box_heightmap(self, image) -> np.ndarray:
         """The request's box heightmap, checked against the configured box (shape, NaN, range)."""
@@ -133,11 +156,6 @@ class PlacementWorker:
 
     def policy(self, name: str, seed: int, episode_id: str) -> PlacementPolicy:
         """The policy instance of (episode_id, name, seed); episode_id "" is the long-lived one."""
-        if name in PLACEMENTS and name not in node_placements():
-            raise PlacementRequestError(
-                f"placement policy {name!r} checks its candidates in the simulator, which this node does not "
-                "have: run it in-process (packing plan / packing benchmark)"
-            )
         try:
             factory = self.policies.factory(name)
         except (UnknownMethodError, CheckpointError) as err:
@@ -177,11 +195,15 @@ class WorkerNode(Node):
         checkpoint = declare_node_parameter(
             self, "worker_checkpoint", "", "checkpoint of a learned placement_policy (read once at start)"
         )
+        call_timeout = float(declare_node_parameter(self, "call_timeout", 30.0, "s, per physics trial"))
         self.worker = PlacementWorker(config, policy, cache_mb, checkpoint)
+        self.try_caller = ServiceCaller(self, ApplyPlacement, "packing/try_placement", "sim_node", call_timeout,
+                                        ReentrantCallbackGroup(), idempotent=True)
         self.create_service(PlanPlacement, "packing/plan_placement", self.on_plan_placement)
         self.get_logger().info(f"ready: packing/plan_placement (default policy {policy})")
 
-    @service_callback("plan_placement", (PlacementRequestError, MessageValidationError, ObjectHeightmapError))
+    @service_callback("plan_placement",
+                      (PlacementRequestError, MessageValidationError, ObjectHeightmapError, RemoteCallError))
     def on_plan_placement(
         self, request: PlanPlacement.Request, response: PlanPlacement.Response
     ) -> PlanPlacement.Response:
@@ -189,9 +211,13 @@ class WorkerNode(Node):
         box_heightmap = self.worker.box_heightmap(request.box_heightmap)
         instance = catalog_instance(request.object)
         com = request.object.center_of_mass
+        trials = None
+        if request.scene_id:
+            trials = RemoteTrials(self.try_caller, {instance.instance_id: without_views(request.object)},
+                                  request.scene_id, Cancellation())
         decision = self.worker.decide(
             box_heightmap, instance, np.array([com.x, com.y, com.z]), request.placement_policy,
-            int(request.seed), request.episode_id,
+            int(request.seed), request.episode_id, trials,
         )
         response.success = True
         response.found = decision is not None
@@ -212,7 +238,8 @@ class WorkerNode(Node):
 
 def main(args: list[str] | None = None) -> None:
     """Run worker_node until SIGINT/SIGTERM."""
-    run_node("worker_node", WorkerNode, (ConfigError, UnknownMethodError, CheckpointError), args)
+    run_node("worker_node", WorkerNode, (ConfigError, UnknownMethodError, CheckpointError), args,
+             threads=EXECUTOR_THREADS)
 
 
 if __name__ == "__main__":
