@@ -10,7 +10,7 @@ Services
                             pose and the new box heightmap
   packing/try_placement     packing_msgs/srv/ApplyPlacement: what apply_placement would answer
                             for an object not placed yet, with the scene left as it was
-                            (the physics check of sequence teachers such as sp-check)
+                            (the physics teachers' trials: sp-check, hm-check, ...)
   packing/release_scene     packing_msgs/srv/ReleaseScene: end a plan's hold on the scene
 A reset `with_arm` (plan_packing's closed loop) has every placement carried out by the
 simulated UR5 (packing_sim.execution); one out of its reach is refused. A reset with a

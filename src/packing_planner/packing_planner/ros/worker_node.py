@@ -14,9 +14,10 @@ Parameters
   config_file and the fields of the config sections it reads (box, orientations, heightmaps,
   heuristics, objective, limits; see packing_sim.ros_config);
   placement_policy (hm | stable-hm | packit | random | random-legal | hm-j, or the learned pp): used
-  when a request names none; call_timeout (s, per physics trial); heightmap_cache_mb: megabytes of per-orientation object heightmaps kept (LRU);
-  worker_checkpoint: the checkpoint of a learned placement_policy, read once at start (empty: a
-  heuristic, or for pp the shipped packing_planner/checkpoints/worker.pt).
+  when a request names none; call_timeout (s, per physics trial); heightmap_cache_mb: megabytes of
+  per-orientation object heightmaps kept (LRU); worker_checkpoint: the checkpoint of a learned
+  placement_policy, read once at start (empty: a heuristic, or for pp the shipped
+  packing_planner/checkpoints/worker.pt).
 """
 from __future__ import annotations
 
