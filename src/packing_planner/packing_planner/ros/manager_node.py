@@ -28,8 +28,9 @@ Parameters
   heightmaps, heuristics, top_k, limits; see packing_sim.ros_config); sequence_policy
   (select_object's: bbox | volume | random | bestfit, or the learned sp); method (used when a request
   names none); call_timeout (s, per placement or physics call); reset_timeout (s, scene reset:
-  preprocesses meshes on a cold cache); manager_checkpoint (the checkpoint of a learned sequence_policy, read
-  once at start; empty: a heuristic, or for sp the shipped packing_planner/checkpoints/manager.pt).
+  preprocesses meshes on a cold cache); manager_checkpoint (the checkpoint of a learned
+  sequence_policy, read once at start; empty: a heuristic, or for sp the shipped
+  packing_planner/checkpoints/manager.pt).
 Poses are box-frame poses (origin at the inner bottom corner, z up) of each object's
 canonical origin.
 """
