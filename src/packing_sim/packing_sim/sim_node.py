@@ -299,11 +299,7 @@ class SimNode(Node):
     def on_apply_placement(
         self, request: ApplyPlacement.Request, response: ApplyPlacement.Response
     ) -> ApplyPlacement.Response:
-        placement = request.placement
-        position, quaternion = msg_to_pose(placement.pose)
-        with self.scene_lock:
-            outcome, heightmap = self.scene.apply(placement.object_id, position, quaternion, request.scene_id)
-        self._answer_placement(response, placement, outcome, heightmap)
+        self._simulated(self.scene.apply, request, response)
         collisions = self.scene.arm_collisions()
         if collisions:
             response.message += f"; arm collisions: {'; '.join(collisions)}"
@@ -314,22 +310,20 @@ class SimNode(Node):
     def on_try_placement(
         self, request: ApplyPlacement.Request, response: ApplyPlacement.Response
     ) -> ApplyPlacement.Response:
-        placement = request.placement
-        position, quaternion = msg_to_pose(placement.pose)
-        with self.scene_lock:
-            outcome, heightmap = self.scene.try_place(placement.object_id, position, quaternion, request.scene_id)
-        self._answer_placement(response, placement, outcome, heightmap)
+        self._simulated(self.scene.try_place, request, response)
         response.message += " (tried; the scene is unchanged)"
         return response
 
-    def _answer_placement(self, response: ApplyPlacement.Response, placement, outcome: PlacementOutcome,
-                          heightmap: np.ndarray) -> None:
-        """Fill an ApplyPlacement answer: the placement with its outcome and the box heightmap after it."""
-        result = placement
-        result.settled_pose = pose_to_msg(outcome.settled_position, outcome.settled_quaternion)
-        result.stable = bool(outcome.stable)
-        result.inside_box = bool(outcome.inside_box)
-        response.result = result
+    def _simulated(self, simulate, request: ApplyPlacement.Request, response: ApplyPlacement.Response) -> None:
+        """Fill an ApplyPlacement answer from `simulate` (scene.apply or scene.try_place) of the request's placement."""
+        placement = request.placement
+        position, quaternion = msg_to_pose(placement.pose)
+        with self.scene_lock:
+            outcome, heightmap = simulate(placement.object_id, position, quaternion, request.scene_id)
+        placement.settled_pose = pose_to_msg(outcome.settled_position, outcome.settled_quaternion)
+        placement.stable = bool(outcome.stable)
+        placement.inside_box = bool(outcome.inside_box)
+        response.result = placement
         response.box_heightmap = self._heightmap_image(heightmap)
         response.settle_time = float(outcome.settle_time)
         response.success = True
