@@ -136,6 +136,22 @@ def test_a_plan_whose_worker_dies_answers_in_time_with_its_placements_and_the_wo
     assert again.success, again.message + faulty.logs()
 
 
+def test_a_physics_teachers_plan_whose_sim_node_dies_names_it_in_time_and_keeps_its_placements(mesh_paths):
+    running = start_suite(domain_id(6), mesh_paths, {**NODE_PARAMETERS, "call_timeout": "3.0", "trial_timeout": "1.0"})
+    try:
+        plan = PlanInFlight(running, plan_request(mesh_paths, items=12, method="bbox+hm-check"))
+        assert plan.first_placement.wait(120.0), running.logs()
+        os.kill(running.bringup.pids()["sim_node"], signal.SIGKILL)
+        killed_at = time.monotonic()
+        response = plan.response(3.0 + 10.0)
+        assert time.monotonic() - killed_at < 3.0 + 2.0
+        assert not response.success and "sim_node" in response.message, response.message
+        assert len(response.placements) >= 1
+        assert [p.object_id for p in response.placements] == [m.object_id for m in plan.echoed]
+    finally:
+        stop_suite(running)
+
+
 def test_sigint_during_a_plan_answers_cancelled_and_stops_every_node_within_3_s(faulty):
     plan = PlanInFlight(faulty, plan_request(faulty.mesh_paths, items=30))
     assert plan.first_placement.wait(120.0), faulty.logs()

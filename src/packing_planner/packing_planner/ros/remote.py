@@ -90,7 +90,7 @@ class ServiceCaller:
     """
 
     def __init__(self, node: Any, service_type: Any, service_name: str, node_name: str, timeout: float,
-                 callback_group: Any = None, idempotent: bool = False) -> None:
+                 callback_group: Any = None, idempotent: bool = False, timeout_parameter: str = "call_timeout") -> None:
         self._node, self._type, self._group = node, service_type, callback_group
         self.client = node.create_client(service_type, service_name, callback_group=callback_group)
         self.idempotent = idempotent
@@ -98,6 +98,7 @@ class ServiceCaller:
         self.service_name = service_name
         self.node_name = node_name
         self.timeout = timeout
+        self.timeout_parameter = timeout_parameter  # the node parameter that sets `timeout` (for messages)
         self.calls = 0  # answered calls, and the wall seconds they took (see time_report)
         self.seconds = 0.0
 
@@ -137,7 +138,7 @@ class ServiceCaller:
                     self.suspect = True
                     raise RemoteCallError(
                         f"{self.node_name} did not answer {self.service_name} within {timeout:g} s "
-                        "(call_timeout); it may have crashed or be stuck"
+                        f"({self.timeout_parameter}); it may have crashed or be stuck"
                     )
             except EpisodeInterrupted:
                 self.client.remove_pending_request(future)

@@ -14,7 +14,8 @@ Parameters
   config_file and the fields of the config sections it reads (box, orientations, heightmaps,
   heuristics, objective, limits; see packing_sim.ros_config);
   placement_policy (hm | stable-hm | packit | random | random-legal | hm-j, or the learned pp): used
-  when a request names none; call_timeout (s, per physics trial); heightmap_cache_mb: megabytes of
+  when a request names none; trial_timeout (s, per physics trial, 10: keep it under the manager's
+  call_timeout, so that a silent sim_node is the one named); heightmap_cache_mb: megabytes of
   per-orientation object heightmaps kept (LRU); worker_checkpoint: the checkpoint of a learned
   placement_policy, read once at start (empty: a heuristic, or for pp the shipped
   packing_planner/checkpoints/worker.pt).
@@ -196,10 +197,12 @@ class WorkerNode(Node):
         checkpoint = declare_node_parameter(
             self, "worker_checkpoint", "", "checkpoint of a learned placement_policy (read once at start)"
         )
-        call_timeout = float(declare_node_parameter(self, "call_timeout", 30.0, "s, per physics trial"))
+        trial_timeout = float(declare_node_parameter(
+            self, "trial_timeout", 10.0, "s, per physics trial; under the manager's call_timeout"
+        ))
         self.worker = PlacementWorker(config, policy, cache_mb, checkpoint)
-        self.try_caller = ServiceCaller(self, ApplyPlacement, "packing/try_placement", "sim_node", call_timeout,
-                                        ReentrantCallbackGroup(), idempotent=True)
+        self.try_caller = ServiceCaller(self, ApplyPlacement, "packing/try_placement", "sim_node", trial_timeout,
+                                        ReentrantCallbackGroup(), idempotent=True, timeout_parameter="trial_timeout")
         self.create_service(PlanPlacement, "packing/plan_placement", self.on_plan_placement)
         self.get_logger().info(f"ready: packing/plan_placement (default policy {policy})")
 
