@@ -113,16 +113,25 @@ def test_the_first_latched_heightmap_is_stamped(faulty):
     assert stamp.sec > 0 and heightmaps[0].header.frame_id == "box"
 
 
-def test_a_plan_whose_worker_dies_answers_in_time_with_its_placements_and_the_worker_is_restarted(faulty):
-    plan = PlanInFlight(faulty, plan_request(faulty.mesh_paths, items=12))
-    assert plan.first_placement.wait(120.0), faulty.logs()
-    os.kill(faulty.bringup.pids()["worker_node"], signal.SIGKILL)
+def killed_mid_plan(suite, node: str, method: str = "bbox-hm") -> PlanPacking.Response:
+    """The answer to a 12-object plan (call_timeout 3 s) whose `node` is killed after its first placement.
+
+    Checked: it comes within 5 s of the kill, fails naming the node and keeps the placements echoed.
+    """
+    plan = PlanInFlight(suite, plan_request(suite.mesh_paths, items=12, method=method))
+    assert plan.first_placement.wait(120.0), suite.logs()
+    os.kill(suite.bringup.pids()[node], signal.SIGKILL)
     killed_at = time.monotonic()
     response = plan.response(3.0 + 10.0)
     assert time.monotonic() - killed_at < 3.0 + 2.0
-    assert not response.success and "worker_node" in response.message, response.message
+    assert not response.success and node in response.message, response.message
     assert len(response.placements) >= 1
     assert [p.object_id for p in response.placements] == [m.object_id for m in plan.echoed]
+    return response
+
+
+def test_a_plan_whose_worker_dies_answers_in_time_with_its_placements_and_the_worker_is_restarted(faulty):
+    response = killed_mid_plan(faulty, "worker_node")
     placed = {p.object_id for p in response.placements}
     skipped = {s.object_id: s.reason for s in response.skipped}
     assert placed | set(skipped) == set(range(12))  # every object is placed or skipped with its reason
@@ -139,15 +148,8 @@ def test_a_plan_whose_worker_dies_answers_in_time_with_its_placements_and_the_wo
 def test_a_physics_teachers_plan_whose_sim_node_dies_names_it_in_time_and_keeps_its_placements(mesh_paths):
     running = start_suite(domain_id(6), mesh_paths, {**NODE_PARAMETERS, "call_timeout": "3.0", "trial_timeout": "1.0"})
     try:
-        plan = PlanInFlight(running, plan_request(mesh_paths, items=12, method="bbox+hm-check"))
-        assert plan.first_placement.wait(120.0), running.logs()
-        os.kill(running.bringup.pids()["sim_node"], signal.SIGKILL)
-        killed_at = time.monotonic()
-        response = plan.response(3.0 + 10.0)
-        assert time.monotonic() - killed_at < 3.0 + 2.0
-        assert not response.success and "sim_node" in response.message, response.message
-        assert len(response.placements) >= 1
-        assert [p.object_id for p in response.placements] == [m.object_id for m in plan.echoed]
+        response = killed_mid_plan(running, "sim_node", method="bbox+hm-check")
+        assert "try_placement" in response.message or "apply_placement" in response.message, response.message
     finally:
         stop_suite(running)
 
