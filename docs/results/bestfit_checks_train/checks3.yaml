@@ -1,0 +1,2 @@
+heuristics:
+  bestfit_checks: 3
