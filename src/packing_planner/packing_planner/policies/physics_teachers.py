@@ -26,7 +26,7 @@ import numpy as np
 
 from packing_sim.config import BoxSpec
 from packing_sim.object_model import MeshError, ObjectInstance
-from packing_sim.simulator import SimulationError
+from packing_sim.simulator import PlacementOutcome, SimulationError
 
 from packing_planner.geometry.landing import placement_pose
 from packing_planner.geometry.object_heightmaps import OrientedHeightmaps
@@ -36,6 +36,20 @@ from packing_planner.settings import HeuristicConfig
 
 
 UNSTABLE_PENALTY = 1.0  # an unstable trial scores below -1, under every stable one (those are > -0.1)
+
+
+def try_choice(
+    trials: PlacementTrials, instance: ObjectInstance, choice: PlacementChoice, pixel_size: float
+) -> tuple[PlacementOutcome, np.ndarray] | None:
+    """An HM choice tried in physics: its outcome and the box after it; None when the trial fails in the engine.
+
+    Every physics teacher counts a trial that fails as unstable.
+    """
+    position, quaternion = placement_pose(choice.heightmaps, choice.row, choice.col, choice.z, pixel_size)
+    try:
+        return trials.try_place(instance, position, quaternion)
+    except (MeshError, SimulationError):
+        return None
 
 
 @dataclass(frozen=True)
@@ -70,14 +84,11 @@ class _PhysicsCheckedHM(HeightmapMinimization):
         tried = []
         for k in range(min(self._heuristics.teacher_candidates, candidates.score.size)):
             choice = self._refine(box_heightmap, heightmaps, pooled, candidates, k)
-            position, quaternion = placement_pose(
-                choice.heightmaps, choice.row, choice.col, choice.z, self._box.pixel_size
-            )
-            try:
-                outcome, settled = trials.try_place(instance, position, quaternion)
-            except (MeshError, SimulationError):  # cannot be checked: counts as unstable
+            trial = try_choice(trials, instance, choice, self._box.pixel_size)
+            if trial is None:
                 tried.append(_Trial(choice, False, math.inf))
                 continue
+            outcome, settled = trial
             tried.append(_Trial(choice, bool(outcome.stable), float(np.sum(settled, dtype=np.float64)) * pixel_area))
             if self._done(tried):
                 break

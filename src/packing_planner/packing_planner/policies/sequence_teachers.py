@@ -36,13 +36,12 @@ from typing import Sequence
 
 import numpy as np
 
-from packing_sim.object_model import MeshError, ObjectInstance
-from packing_sim.simulator import SimulationError
+from packing_sim.object_model import ObjectInstance
 
 from packing_planner.geometry.box_heightmap import place_on_heightmap
 from packing_planner.geometry.object_heightmaps import OrientedHeightmaps, instance_heightmaps
-from packing_planner.geometry.landing import placement_pose
 from packing_planner.policies.base import PlacementChoice, PlacementTrials, SequencePolicy
+from packing_planner.policies.physics_teachers import try_choice
 from packing_planner.policies.placement import HeightmapMinimization
 from packing_planner.policies.state import PackingState, top_k_by_bbox
 from packing_planner.settings import PackingConfig
@@ -214,15 +213,8 @@ class CheckedSequence:
             choice = made[instance.instance_id] if made is not None else self._hm_choice(state, instance)
             if choice is None:
                 continue  # no legal placement: the episode leaves it out
-            position, quaternion = placement_pose(
-                choice.heightmaps, choice.row, choice.col, choice.z, self._config.box.pixel_size
-            )
-            try:
-                outcome, _ = trials.try_place(instance, position, quaternion)
-            except (MeshError, SimulationError):  # cannot be checked: counts as unstable; the episode may still try it
-                unstable.append(instance.instance_id)
-                continue
-            if outcome.stable:
+            trial = try_choice(trials, instance, choice, self._config.box.pixel_size)
+            if trial is not None and trial[0].stable:
                 for key in unstable:
                     if key in self.scores:
                         self.scores[key] -= UNSTABLE_PENALTY
