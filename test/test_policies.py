@@ -21,6 +21,7 @@ from packing_planner.geometry.object_heightmaps import OrientedHeightmaps
 from packing_planner.geometry.orientations import orientation_set
 from packing_planner.policies.base import PackingState
 from packing_planner.policies.placement import (
+    ContactHM,
     HeightmapMinimization,
     ObjectiveGreedyHM,
     PackItPlacement,
@@ -176,6 +177,31 @@ def test_hm_j_maximises_the_geometric_objective_after_placement_by_brute_force()
         plain = hm.choose(box_heightmap, objects)
         differs += (choice.row, choice.col, choice.heightmaps is plain.heightmaps) != (plain.row, plain.col, True)
     assert differs  # at least once it is not HM's choice
+
+
+def test_hm_contact_prefers_a_slot_between_blocks_to_the_corner():
+    """Two 10 cm blocks (rows 0-20, cols 80-90 and 100-110) leave a 10-pixel slot against the wall.
+
+    Every floor placement of the 4 cm cube adds the same heightmap sum, so HM takes the
+    corner (0, 0). Side contact (cells around the footprint, clipped to the cube's height):
+    the corner touches two walls, 23 cells x 4 cm; the slot's end touches the wall and both
+    blocks, 34 cells x 4 cm, which hm-contact takes.
+    """
+    box = empty_box()
+    box[:20, 80:90] = 0.1
+    box[:20, 100:110] = 0.1
+    oriented = cuboid(10, 10, 0.04)
+    heuristics = HeuristicConfig(hm_resolution=200, contact_candidates=100_000, contact_weight=0.5)
+    plain = HeightmapMinimization(BOX, heuristics).choose(box, [oriented])
+    contact = ContactHM(BOX, heuristics).choose(box, [oriented])
+    assert footprint_corner(plain.row, plain.col, (10, 10)) == (0, 0)
+    assert footprint_corner(contact.row, contact.col, (10, 10)) == (0, 90)
+    assert contact.z == 0.0
+    unweighted = ContactHM(BOX, HeuristicConfig(hm_resolution=200, contact_candidates=100_000, contact_weight=0.0))
+    same = unweighted.choose(box, [oriented])
+    assert footprint_corner(same.row, same.col, (10, 10)) == (0, 0)
+    with pytest.raises(ValueError, match="contact_weight"):
+        ContactHM(BOX, HeuristicConfig(contact_weight=-1.0))
 
 
 def test_hm_breaks_ties_by_low_top_then_bottom_left():

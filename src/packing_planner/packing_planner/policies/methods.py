@@ -19,6 +19,7 @@ from typing import Any, Callable, Generic, Mapping, TypeVar
 from packing_planner.settings import PackingConfig
 from packing_planner.policies.base import PlacementPolicy, SequencePolicy
 from packing_planner.policies.placement import (
+    ContactHM,
     HeightmapMinimization,
     ObjectiveGreedyHM,
     PackItPlacement,
@@ -96,6 +97,7 @@ PLACEMENTS: dict[str, PolicyKind[PlacementPolicy]] = {
     "hm": PolicyKind(lambda config, seed, model: HeightmapMinimization(config.box, config.heuristics)),
     "stable-hm": PolicyKind(lambda config, seed, model: StableHeightmapMinimization(config.box, config.heuristics)),
     "hm-j": PolicyKind(lambda config, seed, model: ObjectiveGreedyHM(config.box, config.heuristics, config.objective)),
+    "hm-contact": PolicyKind(lambda config, seed, model: ContactHM(config.box, config.heuristics)),
     "packit": PolicyKind(lambda config, seed, model: PackItPlacement(config.box)),
     "hm-check": PolicyKind(lambda config, seed, model: CheckedHM(config.box, config.heuristics), needs_simulator=True),
     "hm-settled": PolicyKind(

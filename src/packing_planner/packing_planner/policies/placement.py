@@ -4,11 +4,13 @@ from __future__ import annotations
 from dataclasses import fields, replace
 from typing import Sequence
 
+import cv2
 import numpy as np
 
 from packing_sim.config import BoxSpec
 
 from packing_planner.settings import HeuristicConfig, ObjectiveWeights
+from packing_planner.geometry.box_heightmap import downsample_max
 from packing_planner.geometry.landing import footprint_corner, over_lid
 from packing_planner.geometry.object_heightmaps import OrientedHeightmaps
 from packing_planner.policies.base import PlacementCandidates, PlacementChoice
@@ -206,6 +208,54 @@ class ObjectiveGreedyHM(HeightmapMinimization):
         value = self._weights.alpha / (area * highest) + self._weights.beta / (candidates.height_sum * coarse_pixel_area)
         order = np.lexsort((candidates.score, -value))
         return CoarseCandidates(*(getattr(candidates, f.name)[order] for f in fields(CoarseCandidates))), pooled
+
+
+class ContactHM(HeightmapMinimization):
+    """HM's best candidates re-ranked by the heightmap sum minus a bonus for side contact.
+
+    For each of HM's `heuristics.contact_candidates` best coarse candidates,
+    the side contact is the sum over the cells just outside the footprint
+    of how far the neighbour (a wall counts as the lid's height) rises above
+    the object's bottom, at most the object's height: the area of its sides
+    that touch something, in HM's units (metres summed over coarse pixels).
+    The candidates are ranked by HM's score minus `heuristics.contact_weight`
+    times it; the rest keep HM's order after them.
+    """
+
+    name = "hm-contact"
+
+    def __init__(self, box: BoxSpec, heuristics: HeuristicConfig) -> None:
+        super().__init__(box, heuristics)
+        if heuristics.contact_weight < 0 or heuristics.contact_candidates < 1:
+            raise ValueError(f"heuristics.contact_weight must be >= 0 and heuristics.contact_candidates >= 1, got "
+                             f"{heuristics.contact_weight} and {heuristics.contact_candidates}")
+
+    def _candidates(self, box_heightmap, heightmaps):
+        candidates, pooled = super()._candidates(box_heightmap, heightmaps)
+        n = min(self._heuristics.contact_candidates, candidates.score.size)
+        if n == 0:
+            return candidates, pooled
+        coarse_box = downsample_max(box_heightmap, self._factor) if self._factor > 1 else box_heightmap
+        walled = np.pad(coarse_box.astype(np.float64), 1, constant_values=self._box.height)
+        contact = np.array([
+            _side_contact(walled, pooled[int(candidates.orientation[k])], heightmaps[int(candidates.orientation[k])].height,
+                          int(candidates.row[k]), int(candidates.col[k]), float(candidates.z[k]))
+            for k in range(n)
+        ])
+        head = np.lexsort((np.arange(n), candidates.score[:n] - self._heuristics.contact_weight * contact))
+        order = np.concatenate([head, np.arange(n, candidates.score.size)])
+        return CoarseCandidates(*(getattr(candidates, f.name)[order] for f in fields(CoarseCandidates))), pooled
+
+
+def _side_contact(walled: np.ndarray, pooled: OrientedHeightmaps, height: float, row: int, col: int, z: float) -> float:
+    """Side contact of a coarse placement (centre row, col; bottom at z) on a wall-padded coarse box."""
+    footprint = np.isfinite(pooled.bottom)
+    h, w = footprint.shape
+    ring = cv2.dilate(np.pad(footprint, 1).astype(np.uint8), np.ones((3, 3), np.uint8)).astype(bool)
+    ring &= ~np.pad(footprint, 1)
+    i, j = row - h // 2, col - w // 2  # footprint corner in the box = its ring's corner in the padded box
+    patch = walled[i : i + h + 2, j : j + w + 2]
+    return float(np.clip(patch[ring] - z, 0.0, height).sum())
 
 
 class StableHeightmapMinimization(HeightmapMinimization):
