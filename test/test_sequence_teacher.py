@@ -187,6 +187,15 @@ class ScriptedTrials:
         return PlacementOutcome(np.asarray(position), np.asarray(quaternion), 0.0, 0.0, stable, True, 0.0), None
 
 
+def hm_placer(state, config=CONFIG):
+    """The episode's HM placer over the state's objects (what an episode gives rank_with_trials)."""
+    from packing_planner.evaluation.episode import PolicyPlacer, case_heightmaps
+    from packing_planner.policies.placement import HeightmapMinimization
+
+    maps, _ = case_heightmaps(state.remaining, config)
+    return PolicyPlacer(HeightmapMinimization(config.box, config.heuristics), maps, config.box.pixel_size)
+
+
 def three_cubes(model_factory):
     cube = cube_instance(model_factory, 0, (0.1, 0.1, 0.1))  # fits the hole: bestfit's first
     plate = cube_instance(model_factory, 1, (0.2, 0.2, 0.02))
@@ -210,7 +219,7 @@ def test_bestfit_check_packs_first_the_best_fit_that_settles_stable(model_factor
     order = [obj.instance_id for obj in plain.rank(state)]
     assert order[0] == 0
     teacher, trials = checked_teacher(3), ScriptedTrials(stable_ids={order[2]})
-    ranked = [obj.instance_id for obj in teacher.rank_with_trials(state, trials)]
+    ranked = [obj.instance_id for obj in teacher.rank_with_trials(state, trials, hm_placer(state))]
     assert trials.tried == order  # best score first, until one settles stable
     assert ranked == [order[2], order[0], order[1]]  # the stable one first, the unstable ones after in score order
     for key in order[:2]:
@@ -224,7 +233,7 @@ def test_bestfit_check_tries_at_most_its_checks_and_keeps_bestfit_when_none_is_s
     plain = BestFitSequence(PackingConfig(heuristics=HeuristicConfig(bestfit_candidates=3)))
     order = [obj.instance_id for obj in plain.rank(state)]
     teacher, trials = checked_teacher(2), ScriptedTrials(stable_ids={order[2]})
-    ranked = [obj.instance_id for obj in teacher.rank_with_trials(state, trials)]
+    ranked = [obj.instance_id for obj in teacher.rank_with_trials(state, trials, hm_placer(state))]
     assert trials.tried == order[:2] and ranked == order and teacher.scores == plain.scores
     with pytest.raises(TypeError, match="rank_with_trials"):
         teacher.rank(state)
@@ -267,12 +276,57 @@ def test_any_order_can_be_checked_and_sp_check_wraps_the_learned_manager(model_f
         config = PackingConfig(heuristics=HeuristicConfig(bestfit_checks=checks))
         trials = ScriptedTrials(stable_ids={2})
         checked = CheckedSequence(BoundingBoxSequence(), config, "bbox-check")
-        assert [obj.instance_id for obj in checked.rank_with_trials(state, trials)] == ranked
+        assert [obj.instance_id for obj in checked.rank_with_trials(state, trials, hm_placer(state))] == ranked
         assert trials.tried == tried and checked.scores == {}  # the bbox order keeps no scores
     assert "sp-check" in SEQUENCES and "sp-check" not in node_sequences()
     pytest.importorskip("torch")  # the engine tests run without it
     learned = policy_factory("sequence", SEQUENCES, "sp-check")(CONFIG, 0)  # the shipped manager, checked
     assert learned.name == "sp-check" and type(learned.inner).__name__ == "LearnedSequence"
+
+
+def test_a_checked_order_tries_the_placement_the_episode_then_makes(model_factory):
+    """With a random placement policy a second decision would differ: each object is decided once per step."""
+    from packing_msgs_py.plan import PackingPlan
+    from packing_sim.simulator import PlacementOutcome
+
+    from packing_planner.evaluation.episode import PolicyPlacer, case_heightmaps, run_episode
+    from packing_planner.policies.placement import RandomLegalPlacement
+    from packing_planner.policies.sequence import BoundingBoxSequence
+    from packing_planner.policies.sequence_teachers import CheckedSequence
+
+    config = PackingConfig(heuristics=HeuristicConfig(bestfit_checks=3))
+    objects = three_cubes(model_factory)
+
+    class Scene:  # tries and places without physics; object 2 alone settles stable when tried
+        def __init__(self):
+            self.tried, self.placed = [], []
+
+        def try_place(self, instance, position, quaternion):
+            self.tried.append((instance.instance_id, tuple(position)))
+            return PlacementOutcome(np.asarray(position), np.asarray(quaternion), 0.0, 0.0,
+                                    instance.instance_id == 2, True, 0.0), None
+
+        def place(self, instance, position, quaternion):
+            self.placed.append((instance.instance_id, tuple(position)))
+            return PlacementOutcome(np.asarray(position), np.asarray(quaternion), 0.0, 0.0, True, True, 0.0)
+
+        def scan_heightmap(self):
+            return np.zeros(config.box.shape, np.float32)
+
+    class Counting(PolicyPlacer):
+        calls = 0
+
+        def decide(self, box_heightmap, instance):
+            Counting.calls += 1
+            return super().decide(box_heightmap, instance)
+
+    scene = Scene()
+    placer = Counting(RandomLegalPlacement(config.box, 1), case_heightmaps(objects, config)[0], config.box.pixel_size)
+    checked = CheckedSequence(BoundingBoxSequence(), config, "bbox-check")
+    run_episode(objects, checked, placer, scene, config, PackingPlan("bbox-check+random-legal", "", 0, 3))
+    assert [key for key, _ in scene.tried] == [0, 1, 2, 0, 1, 1]  # step by step, in the bbox order
+    assert scene.placed == [scene.tried[2], scene.tried[3], scene.tried[5]]  # the tried poses, not new draws
+    assert Counting.calls == len(scene.tried)
 
 
 def _count_searches(placement):
@@ -341,5 +395,5 @@ def test_an_object_whose_trial_fails_in_the_engine_counts_as_unstable(model_fact
     trials = FailingFirst(stable_ids={1, 2})
     checked = CheckedSequence(BoundingBoxSequence(), PackingConfig(heuristics=HeuristicConfig(bestfit_checks=3)),
                               "bbox-check")
-    assert [obj.instance_id for obj in checked.rank_with_trials(state, trials)] == [1, 2, 0]
+    assert [obj.instance_id for obj in checked.rank_with_trials(state, trials, hm_placer(state))] == [1, 2, 0]
     assert trials.tried == [0, 1]

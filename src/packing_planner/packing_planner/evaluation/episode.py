@@ -138,6 +138,27 @@ class PolicyPlacer:
         )
 
 
+class StepDecisions:
+    """A placer's decisions within one step: each object decided once on the step's box heightmap.
+
+    A sequence policy that tries objects in physics (bestfit-check, sp-check)
+    asks for their placements first; the one then packed is not decided
+    again (over ROS: not asked of worker_node again), so what was tried is
+    what is placed, whatever the placement policy.
+    """
+
+    def __init__(self, placer: Placer, box_heightmap: np.ndarray) -> None:
+        self._placer, self._box = placer, box_heightmap
+        self._made: dict[int, PlacementDecision | None] = {}
+
+    def decide(self, box_heightmap: np.ndarray, instance: ObjectInstance) -> PlacementDecision | None:
+        if box_heightmap is not self._box:
+            return self._placer.decide(box_heightmap, instance)
+        if instance.instance_id not in self._made:
+            self._made[instance.instance_id] = self._placer.decide(box_heightmap, instance)
+        return self._made[instance.instance_id]
+
+
 LOG = logging.getLogger(__name__)
 
 
@@ -206,7 +227,8 @@ def _step(
     box = config.box
     start = time.perf_counter()
     remaining = list(state.remaining)
-    ranked = _rank(sequence, state, simulator)
+    decisions = StepDecisions(placer, state.box_heightmap)
+    ranked = _rank(sequence, state, simulator, decisions)
     if not ranked:
         raise SequencePolicyError(
             f"sequence policy {sequence.name!r} ranked none of the {len(remaining)} remaining objects; "
@@ -214,7 +236,7 @@ def _step(
         )
     chosen = None
     for instance in ranked:
-        decision = placer.decide(state.box_heightmap, instance)
+        decision = decisions.decide(state.box_heightmap, instance)
         if decision is not None:
             chosen = (instance, decision)
             break
@@ -243,15 +265,15 @@ def _step(
     return next_state
 
 
-def _rank(sequence: SequencePolicy | TrialSequencePolicy, state: PackingState,
-          simulator: EpisodeSimulator) -> list[ObjectInstance]:
-    """The sequence policy's ranking; one that checks objects in physics tries them in the episode's simulator."""
+def _rank(sequence: SequencePolicy | TrialSequencePolicy, state: PackingState, simulator: EpisodeSimulator,
+          decisions: StepDecisions) -> list[ObjectInstance]:
+    """The sequence policy's ranking; one that checks objects in physics tries their placements in the simulator."""
     if not hasattr(sequence, "rank_with_trials"):
         return sequence.rank(state)
     if not hasattr(simulator, "try_place"):
         raise ValueError(f"sequence policy {sequence.name!r} checks objects in physics: it needs the in-process "
                          "simulator (packing plan or benchmark) or sim_node's packing/try_placement")
-    return sequence.rank_with_trials(state, simulator)
+    return sequence.rank_with_trials(state, simulator, decisions)
 
 
 def _execute(

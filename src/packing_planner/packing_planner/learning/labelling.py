@@ -48,7 +48,7 @@ from packing_planner.evaluation.cases import prepare_case
 from packing_planner.evaluation.episode import PolicyPlacer, StepAction, case_heightmaps, run_episode
 from packing_planner.evaluation.rewards import StepReward
 from packing_planner.evaluation.shards import shard_inputs
-from packing_planner.policies.base import PlacementTrials, SequencePolicy
+from packing_planner.policies.base import PlacementDecider, PlacementTrials, SequencePolicy
 from packing_planner.policies.methods import PLACEMENTS, SEQUENCES, make_method, method_parts, policy_factory
 from packing_planner.policies.state import PackingState
 from packing_planner.settings import PackingConfig
@@ -132,10 +132,12 @@ class VisitedSequence:
         self.teacher.rank(state)
         return self.visitor.rank(state)
 
-    def rank_with_trials(self, state: PackingState, trials: PlacementTrials) -> list[ObjectInstance]:
+    def rank_with_trials(
+        self, state: PackingState, trials: PlacementTrials, placer: PlacementDecider
+    ) -> list[ObjectInstance]:
         """As rank, for a teacher that checks objects in physics (the episode calls this one in-process)."""
         if hasattr(self.teacher, "rank_with_trials"):
-            self.teacher.rank_with_trials(state, trials)
+            self.teacher.rank_with_trials(state, trials, placer)
         else:
             self.teacher.rank(state)
         return self.visitor.rank(state)

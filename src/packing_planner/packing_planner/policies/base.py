@@ -93,12 +93,31 @@ class PlacementTrials(Protocol):
     ) -> tuple[PlacementOutcome, np.ndarray]: ...
 
 
+class PlacementPose(Protocol):
+    """A decided pose (box frame, canonical origin): evaluation.episode.PlacementDecision."""
+
+    position: np.ndarray
+    quaternion: Sequence[float]
+
+
+class PlacementDecider(Protocol):
+    """The episode's placement of one object on the current box heightmap: a pose, or None (nowhere legal).
+
+    evaluation.episode's placers; within one decision each object is decided
+    once, so a placement tried in physics is the one then made.
+    """
+
+    def decide(self, box_heightmap: np.ndarray, instance: ObjectInstance) -> PlacementPose | None: ...
+
+
 class TrialSequencePolicy(Protocol):
-    """A sequence policy that checks objects in the simulator (a teacher; in-process only)."""
+    """A sequence policy that checks objects in the simulator: the episode's placements of them, tried."""
 
     name: str
 
-    def rank_with_trials(self, state: PackingState, trials: PlacementTrials) -> list[ObjectInstance]: ...
+    def rank_with_trials(
+        self, state: PackingState, trials: PlacementTrials, placer: PlacementDecider
+    ) -> list[ObjectInstance]: ...
 
 
 class TrialPlacementPolicy(Protocol):

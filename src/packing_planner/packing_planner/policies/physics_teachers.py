@@ -38,18 +38,25 @@ from packing_planner.settings import HeuristicConfig
 UNSTABLE_PENALTY = 1.0  # an unstable trial scores below -1, under every stable one (those are > -0.1)
 
 
-def try_choice(
-    trials: PlacementTrials, instance: ObjectInstance, choice: PlacementChoice, pixel_size: float
+def try_pose(
+    trials: PlacementTrials, instance: ObjectInstance, position: np.ndarray, quaternion: Sequence[float]
 ) -> tuple[PlacementOutcome, np.ndarray] | None:
-    """An HM choice tried in physics: its outcome and the box after it; None when the trial fails in the engine.
+    """A placement tried in physics: its outcome and the box after it; None when the trial fails in the engine.
 
     Every physics teacher counts a trial that fails as unstable.
     """
-    position, quaternion = placement_pose(choice.heightmaps, choice.row, choice.col, choice.z, pixel_size)
     try:
         return trials.try_place(instance, position, quaternion)
     except (MeshError, SimulationError):
         return None
+
+
+def try_choice(
+    trials: PlacementTrials, instance: ObjectInstance, choice: PlacementChoice, pixel_size: float
+) -> tuple[PlacementOutcome, np.ndarray] | None:
+    """try_pose of an HM choice."""
+    position, quaternion = placement_pose(choice.heightmaps, choice.row, choice.col, choice.z, pixel_size)
+    return try_pose(trials, instance, position, quaternion)
 
 
 @dataclass(frozen=True)

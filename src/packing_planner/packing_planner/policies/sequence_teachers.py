@@ -19,15 +19,16 @@ cheap labels. `scores` keeps the last ranking's
 teacher scores (minus the ratio, higher is better) for the labeller.
 
 `bestfit-check` (and `sp-check`, the learned manager's order): bestfit whose
-first `heuristics.bestfit_checks` objects, best score first, have their best HM
-placement tried in the simulator (PackingSimulator.try_place: settle, scan,
-undo; over ROS sim_node's packing/try_placement): the first one that settles
-stable goes first, and those tried before it that did not (or whose trial
-failed in the engine) go last (in the scores, their score minus
-UNSTABLE_PENALTY: below every untried object). When none settles stable the inner ranking
-stands. The check is about HM's placement, so it is exact with HM placement
-(`bestfit-check+hm`). It needs a simulator that can try placements: the
-in-process one, or sim_node's over ROS (plan_packing).
+first `heuristics.bestfit_checks` objects, best score first, have the
+episode's placement of them (the placement policy's decision, made once per
+step: evaluation.episode.StepDecisions) tried in the simulator
+(PackingSimulator.try_place: settle, scan, undo; over ROS sim_node's
+packing/try_placement): the first one that settles stable goes first, and
+those tried before it that did not (or whose trial failed in the engine) go
+last (in the scores, their score minus UNSTABLE_PENALTY: below every untried
+object). When none settles stable the inner ranking stands. What is tried is
+what is placed, with any placement policy. It needs a simulator that can try
+placements: the in-process one, or sim_node's over ROS (plan_packing).
 """
 from __future__ import annotations
 
@@ -40,8 +41,8 @@ from packing_sim.object_model import ObjectInstance
 
 from packing_planner.geometry.box_heightmap import place_on_heightmap
 from packing_planner.geometry.object_heightmaps import OrientedHeightmaps, instance_heightmaps
-from packing_planner.policies.base import PlacementChoice, PlacementTrials, SequencePolicy
-from packing_planner.policies.physics_teachers import try_choice
+from packing_planner.policies.base import PlacementChoice, PlacementDecider, PlacementTrials, SequencePolicy
+from packing_planner.policies.physics_teachers import try_pose
 from packing_planner.policies.placement import HeightmapMinimization
 from packing_planner.policies.state import PackingState, top_k_by_bbox
 from packing_planner.settings import PackingConfig
@@ -175,7 +176,7 @@ UNSTABLE_PENALTY = 10.0  # a tried object that did not settle stable scores this
 
 
 class CheckedSequence:
-    """A sequence policy whose first objects have their HM placement tried in physics (see the module).
+    """A sequence policy whose first objects have their placements tried in physics (see the module).
 
     Wraps `inner` (bestfit: `bestfit-check`; the learned manager: `sp-check`);
     `scores` are the inner policy's (if it keeps any) with the unstable tried
@@ -186,13 +187,10 @@ class CheckedSequence:
         if config.heuristics.bestfit_checks < 1:
             raise ValueError(f"heuristics.bestfit_checks must be at least 1, got {config.heuristics.bestfit_checks}")
         self.inner, self.name, self._config = inner, name, config
-        self._placement = HeightmapMinimization(config.box, config.heuristics)
-        self._heightmaps = HeightmapLookup(config)
         self.scores: dict[int, float] = {}
 
     def share_hm(self, placement: HeightmapMinimization) -> None:
-        """Search (and let the inner policy search) with the episode's HM placement; see BestFitSequence.share_hm."""
-        self._placement = placement
+        """Let the inner policy search with the episode's HM placement; see BestFitSequence.share_hm."""
         share = getattr(self.inner, "share_hm", None)
         if share is not None:
             share(placement)
@@ -200,20 +198,22 @@ class CheckedSequence:
     def rank(self, state: PackingState) -> list[ObjectInstance]:
         raise TypeError(f"sequence policy {self.name!r} checks objects in the simulator: use rank_with_trials")
 
-    def rank_with_trials(self, state: PackingState, trials: PlacementTrials) -> list[ObjectInstance]:
-        """The inner ranking with the first of its objects whose HM placement settles stable first."""
+    def rank_with_trials(
+        self, state: PackingState, trials: PlacementTrials, placer: PlacementDecider
+    ) -> list[ObjectInstance]:
+        """The inner ranking with the first of its objects whose placement (the episode's) settles stable first."""
         ranked = self.inner.rank(state)
         self.scores = dict(getattr(self.inner, "scores", {}))
-        made = getattr(self.inner, "choices", None)  # bestfit's HM placements of this ranking: only those are tried
+        made = getattr(self.inner, "choices", None)  # bestfit's: the objects it scored with a legal placement
         candidates = ranked if made is None else [obj for obj in ranked if obj.instance_id in made]
         unstable: list[int] = []
         for instance in candidates:
             if len(unstable) == self._config.heuristics.bestfit_checks:
                 break
-            choice = made[instance.instance_id] if made is not None else self._hm_choice(state, instance)
-            if choice is None:
+            decision = placer.decide(state.box_heightmap, instance)
+            if decision is None:
                 continue  # no legal placement: the episode leaves it out
-            trial = try_choice(trials, instance, choice, self._config.box.pixel_size)
+            trial = try_pose(trials, instance, decision.position, decision.quaternion)
             if trial is not None and trial[0].stable:
                 for key in unstable:
                     if key in self.scores:
@@ -223,7 +223,3 @@ class CheckedSequence:
                         + [obj for obj in rest if obj.instance_id in unstable])
             unstable.append(instance.instance_id)
         return ranked
-
-    def _hm_choice(self, state: PackingState, instance: ObjectInstance) -> PlacementChoice | None:
-        """HM's placement of `instance`, None where it has no legal one."""
-        return self._placement.choose(state.box_heightmap, self._heightmaps.of(state, instance))
