@@ -116,7 +116,7 @@ def node_sequences() -> dict[str, PolicyKind[SequencePolicy]]:
     """The sequence policies that need no simulator (select_object's; a plan may name any)."""
     return {name: kind for name, kind in SEQUENCES.items() if not kind.needs_simulator}
 
-DEFAULT_METHOD = "sp-check+hm-contact"  # the demo's and the nodes' default: above every heuristic in objects and J ("The learned manager")
+DEFAULT_METHOD = "sp-check+hm-contact"  # demo, nodes, CLI: above every heuristic in objects and J (README)
 
 METHODS: dict[str, tuple[str, str]] = {
     "random": ("random", "random"),

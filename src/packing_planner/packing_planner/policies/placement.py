@@ -1,4 +1,4 @@
-"""Heuristic placement policies: random, random legal, HM, PackIt's heuristic and Stable HM."""
+"""Heuristic placement policies: random, random legal, HM and its variants (hm-j, hm-contact), PackIt, Stable HM."""
 from __future__ import annotations
 
 from dataclasses import fields, replace
@@ -237,25 +237,25 @@ class ContactHM(HeightmapMinimization):
             return candidates, pooled
         coarse_box = downsample_max(box_heightmap, self._factor) if self._factor > 1 else box_heightmap
         walled = np.pad(coarse_box.astype(np.float64), 1, constant_values=self._box.height)
-        contact = np.array([
-            _side_contact(walled, pooled[int(candidates.orientation[k])], heightmaps[int(candidates.orientation[k])].height,
-                          int(candidates.row[k]), int(candidates.col[k]), float(candidates.z[k]))
-            for k in range(n)
-        ])
+        rings: dict[int, np.ndarray] = {}
+        contact = np.empty(n)
+        for k in range(n):
+            index = int(candidates.orientation[k])
+            if index not in rings:
+                rings[index] = _ring(np.isfinite(pooled[index].bottom))
+            ring = rings[index]
+            i, j = int(candidates.row[k]) - (ring.shape[0] - 2) // 2, int(candidates.col[k]) - (ring.shape[1] - 2) // 2
+            patch = walled[i : i + ring.shape[0], j : j + ring.shape[1]]  # the footprint's corner (i, j), padded
+            contact[k] = np.clip(patch[ring] - candidates.z[k], 0.0, heightmaps[index].height).sum()
         head = np.lexsort((np.arange(n), candidates.score[:n] - self._heuristics.contact_weight * contact))
         order = np.concatenate([head, np.arange(n, candidates.score.size)])
         return CoarseCandidates(*(getattr(candidates, f.name)[order] for f in fields(CoarseCandidates))), pooled
 
 
-def _side_contact(walled: np.ndarray, pooled: OrientedHeightmaps, height: float, row: int, col: int, z: float) -> float:
-    """Side contact of a coarse placement (centre row, col; bottom at z) on a wall-padded coarse box."""
-    footprint = np.isfinite(pooled.bottom)
-    h, w = footprint.shape
-    ring = cv2.dilate(np.pad(footprint, 1).astype(np.uint8), np.ones((3, 3), np.uint8)).astype(bool)
-    ring &= ~np.pad(footprint, 1)
-    i, j = row - h // 2, col - w // 2  # footprint corner in the box = its ring's corner in the padded box
-    patch = walled[i : i + h + 2, j : j + w + 2]
-    return float(np.clip(patch[ring] - z, 0.0, height).sum())
+def _ring(footprint: np.ndarray) -> np.ndarray:
+    """The cells around a footprint (8-neighbours outside it), on the footprint's frame padded by one cell."""
+    padded = np.pad(footprint, 1)
+    return cv2.dilate(padded.astype(np.uint8), np.ones((3, 3), np.uint8)).astype(bool) & ~padded
 
 
 class StableHeightmapMinimization(HeightmapMinimization):
