@@ -244,8 +244,8 @@ class ContactHM(HeightmapMinimization):
             if index not in rings:
                 rings[index] = _ring(np.isfinite(pooled[index].bottom))
             ring = rings[index]
-            i, j = int(candidates.row[k]) - (ring.shape[0] - 2) // 2, int(candidates.col[k]) - (ring.shape[1] - 2) // 2
-            patch = walled[i : i + ring.shape[0], j : j + ring.shape[1]]  # the footprint's corner (i, j), padded
+            i, j = footprint_corner(int(candidates.row[k]), int(candidates.col[k]), pooled[index].bottom.shape)
+            patch = walled[i : i + ring.shape[0], j : j + ring.shape[1]]  # the ring's corner in the padded box
             contact[k] = np.clip(patch[ring] - candidates.z[k], 0.0, heightmaps[index].height).sum()
         head = np.lexsort((np.arange(n), candidates.score[:n] - self._heuristics.contact_weight * contact))
         order = np.concatenate([head, np.arange(n, candidates.score.size)])

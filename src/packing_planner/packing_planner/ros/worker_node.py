@@ -13,7 +13,7 @@ Service
 Parameters
   config_file and the fields of the config sections it reads (box, orientations, heightmaps,
   heuristics, objective, limits; see packing_sim.ros_config);
-  placement_policy (hm | stable-hm | packit | random | random-legal | hm-j, or the learned pp): used
+  placement_policy (hm | stable-hm | packit | random | random-legal | hm-j | hm-contact, or the learned pp): used
   when a request names none; trial_timeout (s, per physics trial, 10: keep it under the manager's
   call_timeout, so that a silent sim_node is the one named); heightmap_cache_mb: megabytes of
   per-orientation object heightmaps kept (LRU); worker_checkpoint: the checkpoint of a learned
