@@ -63,3 +63,18 @@ def test_the_collision_geometry_config_switches_both_heightmaps_and_nothing_else
     assert config.heightmaps == HeightmapConfig(object_geometry="collision")
     assert config == PackingConfig(sim=SimConfig(scan_geometry="collision"),
                                    heightmaps=HeightmapConfig(object_geometry="collision"))
+
+
+@pytest.mark.parametrize("name", sorted(p.name for p in (ROOT / "config").glob("*.yaml")
+                                        if not p.name.startswith("train_")))
+def test_every_shipped_packing_config_loads(name):
+    assert isinstance(load_config(ROOT / "config" / name), PackingConfig)
+
+
+def test_the_wide_training_pool_holds_none_of_the_held_out_blobs():
+    wide = load_config(ROOT / "config" / "wide_pool.yaml").pool
+    held_out = load_config(ROOT / "config" / "held_out_meshes.yaml").pool
+    assert wide.pybullet_random_urdfs > PackingConfig().pool.pybullet_random_urdfs
+    # the pool takes blobs in folder order until it has enough, passing over broken ones (pybullet_data's
+    # folder 168), so one folder of margin keeps the last one below the held-out folders
+    assert wide.random_urdfs_skip + wide.pybullet_random_urdfs + 1 <= held_out.random_urdfs_skip
