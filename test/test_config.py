@@ -78,3 +78,18 @@ def test_the_wide_training_pool_holds_none_of_the_held_out_blobs():
     # the pool takes blobs in folder order until it has enough, passing over broken ones (pybullet_data's
     # folder 168), so one folder of margin keeps the last one below the held-out folders
     assert wide.random_urdfs_skip + wide.pybullet_random_urdfs + 1 <= held_out.random_urdfs_skip
+
+
+# configs that copy sections of others (one --config per run): each copied section must stay its source's
+_COPIED_SECTIONS = {
+    "held_out_meshes_bestfit05.yaml": {"pool": "held_out_meshes.yaml", "heuristics": "bestfit_volume05.yaml"},
+    "held_out_collision_objects.yaml": {"pool": "held_out_meshes.yaml", "heightmaps": "collision_objects.yaml"},
+    "wide_pool.yaml": {"heuristics": "bestfit_volume05.yaml"},
+}
+
+
+@pytest.mark.parametrize("name", sorted(_COPIED_SECTIONS))
+def test_combined_configs_copy_their_sources_sections_unchanged(name):
+    combined = load_config(ROOT / "config" / name)
+    for section, source in _COPIED_SECTIONS[name].items():
+        assert getattr(combined, section) == getattr(load_config(ROOT / "config" / source), section), section
