@@ -11,7 +11,7 @@ import threading
 import sys
 import time
 import traceback
-from typing import Any, Callable, Iterator
+from typing import Any, Callable, Iterator, NoReturn
 
 import rclpy
 from rclpy.executors import ExternalShutdownException, MultiThreadedExecutor
@@ -32,6 +32,10 @@ class StopRequest:
         self.signal: int | None = None
 
     def __call__(self, signum: int, _frame: Any) -> None:
+        if self.signal is None:
+            # a watchdog in C that needs no GIL: should a thread hold it through the stop (native
+            # code), it prints every thread's stack and leaves with code 1
+            faulthandler.dump_traceback_later(STOP_LIMIT_S + 0.1, exit=True)
         self.signal = signum
 
 
@@ -41,15 +45,39 @@ def run_node(
     fatal_errors: tuple[type[BaseException], ...],
     args: list[str] | None = None,
     threads: int | None = None,
-) -> None:
+) -> NoReturn:
     """Spin the node until SIGINT/SIGTERM; a fatal start-up error exits 2 with its message.
 
     rclpy's own signal handlers are off: on a signal the node's running work is
     cancelled first (`node.cancel_work(reason)` where the node has it) and
     answered while the executor still spins, for up to DRAIN_S (service
     callbacks in flight), then the executor, the node and rclpy shut down in
-    that order.
+    that order. The process then leaves with os._exit, skipping the
+    interpreter's finalization: a hang there (DDS threads at teardown) is out
+    of reach of any Python watchdog, and a node was SIGKILLed in CI so.
     """
+    code = 0
+    try:
+        _spin_until_stopped(name, make_node, fatal_errors, args, threads)
+    except SystemExit as stop:
+        code = stop.code if isinstance(stop.code, int) else 1
+    except BaseException:  # noqa: BLE001 - reported, then the process leaves like any other
+        traceback.print_exc()
+        code = 1
+    logging.shutdown()
+    sys.stdout.flush()
+    sys.stderr.flush()
+    os._exit(code)
+
+
+def _spin_until_stopped(
+    name: str,
+    make_node: Callable[[], Node],
+    fatal_errors: tuple[type[BaseException], ...],
+    args: list[str] | None,
+    threads: int | None,
+) -> None:
+    """run_node's work up to the exit: spin, drain, shut down; SystemExit(2) on a fatal start-up error."""
     faulthandler.enable()  # a crash in native code prints the Python stack to stderr (see packing bringup)
     logging.basicConfig(level=logging.WARNING)
     stop = StopRequest()
