@@ -162,3 +162,39 @@ def test_labels_of_collision_geometry_train_on_the_objects_convex_parts(labelled
     expected = instance_heightmaps(ObjectInstance(0, with_collision([models[0]], config)[0], 1.0), config)
     assert [hm.orientation.index for hm in built] == [hm.orientation.index for hm in expected]
     assert all(np.array_equal(a.bottom, b.bottom) and np.array_equal(a.top, b.top) for a, b in zip(built, expected))
+
+
+def test_the_rank_prior_is_the_teachers_pick_rate_by_hm_rank_and_the_worker_adds_it(labelled, tmp_path):
+    import dataclasses
+
+    from packing_planner.geometry.object_heightmaps import instance_heightmaps
+    from packing_planner.learning.distillation import prior_logits, rank_prior
+    from packing_planner.learning.learned_placement import LearnedPlacement, load_worker
+    from packing_sim.object_model import ObjectInstance
+
+    models, labels = labelled
+    states = LabelledStates(shard_paths(labels), CONFIG, models, factor=2, temperature=0.002)
+    indices = list(range(len(states)))
+    prior = rank_prior(states, indices)
+    counts = np.ones(len(prior))
+    for i in indices:
+        counts[: len(states.sample(i).target)] += states.sample(i).target
+    assert np.allclose(np.exp(prior), counts / counts.sum(), atol=1e-6)
+    assert np.array_equal(prior_logits(prior, 2), prior[:2])
+    assert prior_logits(prior, len(prior) + 2)[-1] == prior.min() and not prior_logits((), 3).any()
+
+    out = tmp_path / "prior"
+    train_worker(TrainWorkerConfig(labels=str(labels), out=str(out), width=4, steps=4, batch_states=4, log_every=2,
+                                   validation_cases=1, rank_prior=True), CONFIG, models, progress=False)
+    worker = load_worker(out / CHECKPOINT_NAME)
+    assert len(worker.rank_prior) == len(prior) and np.all(np.isfinite(worker.rank_prior))
+    with_prior = LearnedPlacement(CONFIG.box, CONFIG.heuristics, worker)
+    without = LearnedPlacement(CONFIG.box, CONFIG.heuristics, dataclasses.replace(worker, rank_prior=()))
+    empty = np.zeros(CONFIG.box.shape, np.float32)
+    heightmaps = instance_heightmaps(ObjectInstance(0, models[0], 1.0), CONFIG)
+    candidates, pooled = with_prior._candidates(empty, heightmaps)
+    choices = [with_prior._refine(empty, heightmaps, pooled, candidates, k) for k in range(3)]
+    assert np.allclose(with_prior.score(empty, choices) - without.score(empty, choices),
+                       prior_logits(worker.rank_prior, 3), atol=1e-5)
+    with pytest.raises(ValueError, match="rank_prior needs target 'choice'"):
+        TrainWorkerConfig(target="stability", rank_prior=True)

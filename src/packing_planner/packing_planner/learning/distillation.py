@@ -4,7 +4,11 @@ Each step draws `batch_states` labelled training states (seeded), each under a
 random one of the 8 symmetries, scores every tried candidate with the U-Net
 (one score map per tried orientation, read at the candidate's cell) and
 minimises the cross-entropy between softmax(student scores) and the teacher's
-softmax(score / temperature) over that state's candidates. Validation states
+softmax(score / temperature) over that state's candidates. With `rank_prior`
+the student's logit of the candidate HM ranks k-th is its score plus log p_k,
+p_k how often the teacher took HM's k-th candidate in the training states:
+the U-Net then learns where to leave HM's order, not the order itself (kept in
+the checkpoint; the worker adds it when it plans). Validation states
 come from held-out training cases (never the benchmark's test cases): their
 loss and how often the student's first choice is the teacher's.
 
@@ -56,10 +60,30 @@ class TrainWorkerConfig:
     validation_cases: int = 4  # training cases held out for validation (by case seed)
     candidates: int = 8  # HM candidates the trained worker re-ranks when it plans
     target: str = "choice"  # "choice" (the teacher's pick) or "stability" (each candidate's settled-stable flag)
+    rank_prior: bool = False  # choice only: add log(how often the teacher takes HM's k-th candidate) to logit k
 
     def __post_init__(self) -> None:
         if self.target not in ("choice", "stability"):
             raise ValueError(f"target must be 'choice' or 'stability', got {self.target!r}")
+        if self.rank_prior and self.target != "choice":
+            raise ValueError("rank_prior needs target 'choice' (it is a prior over the teacher's pick)")
+
+
+def rank_prior(states: LabelledStates, indices: Sequence[int]) -> np.ndarray:
+    """log p_k: the teacher's soft targets summed by HM rank over `indices`, add-one smoothed, normalised."""
+    targets = [states.target(i) for i in indices]
+    counts = np.ones(max((len(t) for t in targets), default=1))
+    for t in targets:
+        counts[: len(t)] += t
+    return np.log(counts / counts.sum()).astype(np.float32)
+
+
+def prior_logits(prior: Sequence[float], count: int) -> np.ndarray:
+    """The prior's first `count` entries (ranks past its end get its smallest value); zeros without a prior."""
+    prior = np.asarray(prior, dtype=np.float32)
+    if prior.size == 0:
+        return np.zeros(count, np.float32)
+    return np.concatenate([prior, np.full(max(count - prior.size, 0), prior.min(), np.float32)])[:count]
 
 
 def candidate_scores(net: PlacementUNet, samples: Sequence[WorkerSample]) -> list[torch.Tensor]:
@@ -75,14 +99,25 @@ def candidate_scores(net: PlacementUNet, samples: Sequence[WorkerSample]) -> lis
     return scores
 
 
-def distillation_loss(net: PlacementUNet, samples: Sequence[WorkerSample], target: str = "choice") -> torch.Tensor:
+def prior_scores(net: PlacementUNet, samples: Sequence[WorkerSample], prior: Sequence[float] = ()) -> list[torch.Tensor]:
+    """candidate_scores plus the rank prior (none: unchanged)."""
+    scores = candidate_scores(net, samples)
+    if len(prior) == 0:
+        return scores
+    return [score + torch.from_numpy(prior_logits(prior, len(score))) for score in scores]
+
+
+def distillation_loss(
+    net: PlacementUNet, samples: Sequence[WorkerSample], target: str = "choice", prior: Sequence[float] = ()
+) -> torch.Tensor:
     """Mean over samples of the loss against the teacher.
 
     "choice": cross-entropy between the teacher's and the student's candidate
-    distributions; "stability": binary cross-entropy of each candidate's score
-    (a logit) against whether it settled stable in the teacher's trial.
+    distributions (the student's logits with the rank prior, if any);
+    "stability": binary cross-entropy of each candidate's score (a logit)
+    against whether it settled stable in the teacher's trial.
     """
-    scores = candidate_scores(net, samples)
+    scores = prior_scores(net, samples, prior)
     if target == "stability":
         losses = [
             torch.nn.functional.binary_cross_entropy_with_logits(score.float(), torch.from_numpy(s.stable))
@@ -94,11 +129,13 @@ def distillation_loss(net: PlacementUNet, samples: Sequence[WorkerSample], targe
     return torch.stack(losses).mean()
 
 
-def agreement(net: PlacementUNet, samples: Sequence[WorkerSample], target: str = "choice") -> float:
-    """"choice": share of samples whose highest-scored candidate is the teacher's; "stability": share of
-    candidates whose predicted stability (logit > 0) is what the teacher's trial found."""
+def agreement(
+    net: PlacementUNet, samples: Sequence[WorkerSample], target: str = "choice", prior: Sequence[float] = ()
+) -> float:
+    """"choice": share of samples whose highest-scored candidate (prior included) is the teacher's;
+    "stability": share of candidates whose predicted stability (logit > 0) is what the teacher's trial found."""
     with torch.inference_mode():
-        scores = candidate_scores(net, samples)
+        scores = prior_scores(net, samples, prior)
     if target == "stability":
         hits = np.concatenate([(sc.float().numpy() > 0) == (s.stable > 0.5) for s, sc in zip(samples, scores)])
         return float(hits.mean())
@@ -122,6 +159,7 @@ def train_worker(
     out.mkdir(parents=True, exist_ok=True)
     states = LabelledStates(shard_paths(train.labels), config, models, train.factor, train.temperature)
     train_ids, validation_ids = split_states(states, train.validation_cases)
+    prior = rank_prior(states, train_ids).tolist() if train.rank_prior else []
     torch.manual_seed(train.seed)
     checkpoint = out / CHECKPOINT_NAME
     run = TrainingRun.start(PlacementUNet(len(CHANNELS), train.width), train.learning_rate, train.seed, checkpoint,
@@ -135,17 +173,18 @@ def train_worker(
             symmetries = rng.integers(SYMMETRIES, size=len(picks))
             batch = [states.sample(int(i), int(k)) for i, k in zip(picks, symmetries)]
             with torch.autocast("cpu", dtype=torch.bfloat16, enabled=bf16):
-                loss = distillation_loss(net, batch, train.target)
+                loss = distillation_loss(net, batch, train.target, prior)
             loss_value = gradient_step(optimizer, loss)
             step += 1
             bar.update()
             if step % train.log_every == 0 or step == train.steps:
                 rows.append(_log_row(net, states, validation_ids, step, loss_value, time.monotonic() - start,
-                                     train.target))
+                                     train.target, prior))
                 bar.set_postfix(loss=f"{rows[-1]['train_loss']:.3f}", agree=f"{rows[-1]['validation_agreement']:.2f}")
             if time.monotonic() - last_save > 60 * train.checkpoint_minutes or step == train.steps:
                 run.step, run.rows = step, rows
-                save_checkpoint(checkpoint, {**run.state(), "train_config": asdict(train), "channels": CHANNELS})
+                save_checkpoint(checkpoint, {**run.state(), "train_config": asdict(train), "channels": CHANNELS,
+                                             "rank_prior": prior})
                 last_save = time.monotonic()
     write_log(out / "log.csv", rows, LOG_FIELDS)
     plot_curve(out / "curve.png", rows, "distillation loss",
@@ -154,12 +193,12 @@ def train_worker(
 
 
 def _log_row(net: PlacementUNet, states: LabelledStates, validation: list[int], step: int, loss: float,
-             seconds: float, target: str) -> dict[str, float]:
+             seconds: float, target: str, prior: Sequence[float]) -> dict[str, float]:
     samples = [states.sample(i) for i in validation]
     if samples:
         with torch.inference_mode():
-            validation_loss = float(distillation_loss(net, samples, target))
-        agree = agreement(net, samples, target)
+            validation_loss = float(distillation_loss(net, samples, target, prior))
+        agree = agreement(net, samples, target, prior)
     else:
         validation_loss, agree = float("nan"), float("nan")
     return {"step": step, "train_loss": loss, "validation_loss": validation_loss, "validation_agreement": agree,

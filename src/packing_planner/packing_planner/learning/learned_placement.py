@@ -3,7 +3,8 @@
 HM's search (all orientations at HM's resolution, legal placements only, exact
 landing height at box resolution) proposes its top `candidates` placements; the
 U-Net scores the planes of their orientations (student_inputs) and the
-highest-scored candidate is placed, or, for a worker trained on the
+highest-scored candidate is placed (its score plus the rank prior of a worker
+distilled with one), or, for a worker trained on the
 "stability" target, the first candidate in HM's order predicted stable (HM's
 own choice when none is). So illegal cells are never chosen (only
 legal candidates are scored) and z is Eq. 1 at full resolution. Inference runs
@@ -23,6 +24,7 @@ from packing_sim.config import BoxSpec
 
 from packing_planner.geometry.landing import landing_height_map
 from packing_planner.geometry.object_heightmaps import OrientedHeightmaps
+from packing_planner.learning.distillation import prior_logits
 from packing_planner.learning.placement_net import PlacementUNet, bf16_supported
 from packing_planner.learning.student_inputs import CHANNELS, orientation_planes
 from packing_planner.learning.training_io import read_checkpoint
@@ -42,6 +44,7 @@ class LoadedWorker:
     bf16: bool  # autocast to bfloat16 at inference
     path: Path
     target: str = "choice"  # "choice": the highest score wins; "stability": HM's first predicted stable
+    rank_prior: tuple[float, ...] = ()  # added to the score of HM's k-th candidate (distillation's rank_prior)
 
 
 def load_worker(path: Path) -> LoadedWorker:
@@ -62,8 +65,11 @@ def load_worker(path: Path) -> LoadedWorker:
                               f"{str(err).splitlines()[0]}") from err
     bf16 = bf16_supported()
     net = net.eval().to(memory_format=torch.channels_last) if bf16 else net.eval()
+    prior = tuple(float(v) for v in saved.get("rank_prior") or ())
+    if not all(np.isfinite(prior)):
+        raise CheckpointError(f"worker checkpoint {path} has a rank prior that is not finite: {prior}")
     return LoadedWorker(net, int(train["factor"]), int(train.get("candidates", 8)), bf16, Path(path),
-                        str(train.get("target", "choice")))
+                        str(train.get("target", "choice")), prior)
 
 
 class LearnedPlacement(HeightmapMinimization):
@@ -114,7 +120,8 @@ class LearnedPlacement(HeightmapMinimization):
             tensor = tensor.to(memory_format=torch.channels_last)
         with torch.inference_mode(), torch.autocast("cpu", dtype=torch.bfloat16, enabled=self.worker.bf16):
             maps = self.worker.net(tensor).float().numpy()
-        return np.array([maps[slot[id(c.heightmaps)], c.row // factor, c.col // factor] for c in choices])
+        scores = np.array([maps[slot[id(c.heightmaps)], c.row // factor, c.col // factor] for c in choices])
+        return scores + prior_logits(self.worker.rank_prior, len(choices))
 
 
 def build_placement(config: Any, seed: int, worker: LoadedWorker) -> LearnedPlacement:

@@ -97,10 +97,15 @@ class LabelledStates(ShardStates):
             for k in order
         ]).astype(np.float16)
         scores = a["score"][i][tried].astype(np.float64)
-        weights = np.exp((scores - scores.max()) / self.temperature)
         cell = np.stack([a["row"][i][tried] // self.factor, a["col"][i][tried] // self.factor], axis=1).astype(int)
         shape = working_shape(box, self.factor)
         cell = np.minimum(cell, np.array(shape) - 1)
-        return WorkerSample(planes, np.searchsorted(order, orientations), cell,
-                            (weights / weights.sum()).astype(np.float32), int(a["case_seed"]),
-                            (scores > -UNSTABLE_PENALTY / 2).astype(np.float32))
+        return WorkerSample(planes, np.searchsorted(order, orientations), cell, self.target(index),
+                            int(a["case_seed"]), (scores > -UNSTABLE_PENALTY / 2).astype(np.float32))
+
+    def target(self, index: int) -> np.ndarray:
+        """State `index`'s target over its tried candidates (in HM's order), without building its planes."""
+        a, i = self._row(index)
+        scores = a["score"][i][np.isfinite(a["score"][i])].astype(np.float64)
+        weights = np.exp((scores - scores.max()) / self.temperature)
+        return (weights / weights.sum()).astype(np.float32)
