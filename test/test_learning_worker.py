@@ -198,3 +198,45 @@ def test_the_rank_prior_is_the_teachers_pick_rate_by_hm_rank_and_the_worker_adds
                        prior_logits(worker.rank_prior, 3), atol=1e-5)
     with pytest.raises(ValueError, match="rank_prior needs target 'choice'"):
         TrainWorkerConfig(target="stability", rank_prior=True)
+
+
+def test_a_worker_plans_with_the_object_geometry_it_was_trained_on(labelled, tmp_path, make_model):
+    import dataclasses
+
+    import trimesh
+
+    from packing_planner.evaluation.episode import case_heightmaps, policy_geometry
+    from packing_planner.learning.learned_placement import load_worker
+    from packing_planner.policies.methods import CheckpointError, make_method
+    from packing_sim.object_model import ObjectInstance
+
+    models, labels = labelled
+    collision = dataclasses.replace(CONFIG, heightmaps=dataclasses.replace(CONFIG.heightmaps,
+                                                                           object_geometry="collision"))
+    out = tmp_path / "collision"
+    train_worker(TrainWorkerConfig(labels=str(labels), out=str(out), width=4, steps=2, batch_states=2, log_every=2,
+                                   validation_cases=1), collision, models, progress=False)
+    checkpoint = out / CHECKPOINT_NAME
+    assert load_worker(checkpoint).object_geometry == "collision"
+    _, pp = make_method("bbox-pp", CONFIG, placement_checkpoint=checkpoint)  # a visual config
+    _, hm = make_method("bbox-hm", CONFIG)
+    assert policy_geometry(pp, CONFIG) == "collision" and policy_geometry(hm, CONFIG) == "visual"
+
+    # a slab whose collision part is twice as tall: the two geometries give different heightmaps
+    slab = trimesh.creation.box(extents=(0.1, 0.06, 0.02))
+    slab.apply_translation((0, 0, 0.01))
+    tall = trimesh.creation.box(extents=(0.1, 0.06, 0.04))
+    tall.apply_translation((0, 0, 0.02))
+    model = dataclasses.replace(make_model("slab", slab),
+                                collision_path=make_model("slab_parts", slab, parts=[tall]).collision_path)
+    case = [ObjectInstance(0, model, 1.0)]
+    visual_maps, _ = case_heightmaps(case, CONFIG, policy_geometry(hm, CONFIG))
+    collision_maps, _ = case_heightmaps(case, CONFIG, policy_geometry(pp, CONFIG))
+    assert visual_maps[0][0].height == pytest.approx(0.02, abs=0.003)
+    assert collision_maps[0][0].height == pytest.approx(0.04, abs=0.003)
+
+    saved = torch.load(checkpoint, weights_only=False)
+    saved["object_geometry"] = "convex"
+    torch.save(saved, tmp_path / "odd.pt")
+    with pytest.raises(CheckpointError, match="odd.pt names object geometry 'convex'"):
+        load_worker(tmp_path / "odd.pt")

@@ -444,3 +444,26 @@ def test_fifty_alternating_malformed_and_valid_calls_are_answered_without_a_rest
 
 if __name__ == "__main__":
     sys.exit(pytest.main([__file__, "-q"]))
+
+
+def test_the_worker_nodes_object_heightmaps_are_of_the_geometry_its_policy_plans_with(make_model):
+    import dataclasses
+
+    import trimesh
+
+    from packing_planner.ros.worker_node import PlacementWorker
+    from packing_sim.object_model import ObjectInstance
+
+    slab = trimesh.creation.box(extents=(0.1, 0.06, 0.02))
+    slab.apply_translation((0, 0, 0.01))
+    tall = trimesh.creation.box(extents=(0.1, 0.06, 0.04))
+    tall.apply_translation((0, 0, 0.02))
+    model = dataclasses.replace(make_model("slab", slab),
+                                collision_path=make_model("slab_parts", slab, parts=[tall]).collision_path)
+    instance = ObjectInstance(0, model, 1.0)
+    worker = PlacementWorker(PackingConfig(), "hm")
+    com = np.asarray(instance.center_of_mass)
+    visual = worker.heightmaps(instance, com)
+    collision = worker.heightmaps(instance, com, "collision")
+    assert visual[0].height == pytest.approx(0.02, abs=0.003) and collision[0].height == pytest.approx(0.04, abs=0.003)
+    assert worker.heightmaps(instance, com, "collision") is collision  # cached per geometry

@@ -33,7 +33,7 @@ from packing_sim.parent_watch import exit_with_parent
 from packing_sim.simulator import PackingSimulator
 
 from packing_planner.evaluation.cases import prepare_case
-from packing_planner.evaluation.episode import PolicyPlacer, case_heightmaps, run_episode
+from packing_planner.evaluation.episode import PolicyPlacer, case_heightmaps, policy_geometry, run_episode
 from packing_planner.evaluation.machine import machine_signature
 from packing_planner.evaluation.shards import ShardStore, shard_inputs
 from packing_planner.evaluation.statistics import paired_differences, summarize
@@ -64,19 +64,19 @@ def _init_worker(config: PackingConfig, worker_checkpoint: str | None = None,
     _worker["config"] = config
     _worker["checkpoints"] = (manager_checkpoint, worker_checkpoint)
     _worker["simulator"] = PackingSimulator(config.box, config.sim)
-    _worker["heightmaps"] = (None, {}, 0.0)  # (case key, maps, seconds) of the last case seen
+    _worker["heightmaps"] = {}  # object geometry -> (case key, maps, seconds) of the last case seen
 
 
-def _heightmaps_of(unit: Unit, case: list[ObjectInstance]) -> tuple[dict, float]:
-    """The case's per-orientation heightmaps, computed once per case in this worker.
+def _heightmaps_of(unit: Unit, case: list[ObjectInstance], geometry: str) -> tuple[dict, float]:
+    """The case's per-orientation heightmaps of `geometry`, computed once per case in this worker.
 
     Keyed by the case's content, not its index: a Ray worker outlives one benchmark run.
     """
     key = (unit.seed, tuple((i.instance_id, i.model.name, i.scale) for i in case))
-    cached_key, maps, seconds = _worker["heightmaps"]
+    cached_key, maps, seconds = _worker["heightmaps"].get(geometry, (None, {}, 0.0))
     if cached_key != key:
-        maps, seconds = case_heightmaps(case, _worker["config"])
-        _worker["heightmaps"] = (key, maps, seconds)
+        maps, seconds = case_heightmaps(case, _worker["config"], geometry)
+        _worker["heightmaps"][geometry] = (key, maps, seconds)
     return maps, seconds
 
 
@@ -84,12 +84,12 @@ def _run_unit(unit: Unit, case: list[ObjectInstance], set_name: str, store: Shar
     """One method on one case in this worker's simulator; its row, also saved as a shard."""
     config: PackingConfig = _worker["config"]
     simulator: PackingSimulator = _worker["simulator"]
-    heightmaps, heightmap_time = _heightmaps_of(unit, case)
-    # fresh copies: no method reuses the level splits and pooled maps another one cached
-    fresh = {key: [replace(oriented) for oriented in maps] for key, maps in heightmaps.items()}
     manager, worker = method_checkpoints(unit.method, *_worker["checkpoints"])
     sequence, policy = make_method(unit.method, config, seed=unit.seed, sequence_checkpoint=manager,
                                    placement_checkpoint=worker)
+    heightmaps, heightmap_time = _heightmaps_of(unit, case, policy_geometry(policy, config))
+    # fresh copies: no method reuses the level splits and pooled maps another one cached
+    fresh = {key: [replace(oriented) for oriented in maps] for key, maps in heightmaps.items()}
     plan = PackingPlan(method=unit.method, set_name=set_name, seed=unit.seed, items=len(case))
     start = time.perf_counter()
     simulator.reset()

@@ -162,12 +162,19 @@ class StepDecisions:
 LOG = logging.getLogger(__name__)
 
 
+def policy_geometry(policy: object, config: PackingConfig) -> str:
+    """The object geometry a placement policy plans with: its own where it has one (a learned worker
+    keeps the one it was trained on), else heightmaps.object_geometry."""
+    return getattr(policy, "object_geometry", None) or config.heightmaps.object_geometry
+
+
 def case_heightmaps(
-    case: Sequence[ObjectInstance], config: PackingConfig
+    case: Sequence[ObjectInstance], config: PackingConfig, geometry: str | None = None
 ) -> tuple[dict[int, list[OrientedHeightmaps]], float]:
-    """Top/bottom heightmaps of every orientation of every case object, and the seconds it took."""
+    """Top/bottom heightmaps of every orientation of every case object (of `geometry`, default the
+    config's), and the seconds it took."""
     start = time.perf_counter()
-    maps = {instance.instance_id: instance_heightmaps(instance, config) for instance in case}
+    maps = {instance.instance_id: instance_heightmaps(instance, config, geometry) for instance in case}
     return maps, time.perf_counter() - start
 
 

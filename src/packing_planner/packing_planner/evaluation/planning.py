@@ -13,7 +13,7 @@ from packing_sim.execution import ArmInTheLoop, ExecutionReport, PlanExecutor
 from packing_sim.simulator import PackingSimulator
 
 from packing_planner.settings import PackingConfig
-from packing_planner.evaluation.episode import PolicyPlacer, case_heightmaps, run_episode
+from packing_planner.evaluation.episode import PolicyPlacer, case_heightmaps, policy_geometry, run_episode
 from packing_planner.policies.methods import make_method
 from packing_msgs_py.plan import PackingPlan, PlannedPlacement
 from packing_planner.evaluation.render import save_plan_png
@@ -52,7 +52,7 @@ def plan_case(
     called after each physics step of the arm, e.g. a GIF recorder).
     """
     sequence, policy = make_method(method, config, seed, sequence_checkpoint, placement_checkpoint)
-    heightmaps, heightmap_time = case_heightmaps(case, config)
+    heightmaps, heightmap_time = case_heightmaps(case, config, policy_geometry(policy, config))
     simulator = simulator or PackingSimulator(config.box, config.sim)
     simulator.reset()
     plan = PackingPlan(method=method, set_name=set_name, seed=seed, items=len(case))

@@ -141,11 +141,14 @@ def oriented_heightmaps(
 
 
 def instance_heightmaps(
-    instance: ObjectInstance, config: PackingConfig
+    instance: ObjectInstance, config: PackingConfig, geometry: str | None = None
 ) -> list[OrientedHeightmaps]:
-    """Heightmaps of a scaled instance over the configured orientation set, at box resolution."""
+    """Heightmaps of a scaled instance over the configured orientation set, at box resolution.
+
+    `geometry`: "visual" or "collision"; None takes heightmaps.object_geometry.
+    """
     return oriented_heightmaps(
-        instance.scaled_mesh(config.heightmaps.object_geometry),
+        instance.scaled_mesh(geometry or config.heightmaps.object_geometry),
         orientation_set(config.orientations),
         config.box.pixel_size,
         config.heightmaps.height_quantum,

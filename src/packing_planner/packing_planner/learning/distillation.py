@@ -184,7 +184,8 @@ def train_worker(
             if time.monotonic() - last_save > 60 * train.checkpoint_minutes or step == train.steps:
                 run.step, run.rows = step, rows
                 save_checkpoint(checkpoint, {**run.state(), "train_config": asdict(train), "channels": CHANNELS,
-                                             "rank_prior": prior})
+                                             "rank_prior": prior,
+                                             "object_geometry": config.heightmaps.object_geometry})
                 last_save = time.monotonic()
     write_log(out / "log.csv", rows, LOG_FIELDS)
     plot_curve(out / "curve.png", rows, "distillation loss",

@@ -7,7 +7,9 @@ highest-scored candidate is placed (its score plus the rank prior of a worker
 distilled with one), or, for a worker trained on the
 "stability" target, the first candidate in HM's order predicted stable (HM's
 own choice when none is). So illegal cells are never chosen (only
-legal candidates are scored) and z is Eq. 1 at full resolution. Inference runs
+legal candidates are scored) and z is Eq. 1 at full resolution. The object
+heightmaps are of the geometry it was trained on (visual meshes or collision
+shapes, kept in the checkpoint), whatever the config says. Inference runs
 in torch.inference_mode, with bf16 autocast and channels_last where the CPU has
 bf16 support, fp32 otherwise or when PACKING_FP32=1 (the tests).
 """
@@ -21,6 +23,7 @@ import numpy as np
 import torch
 
 from packing_sim.config import BoxSpec
+from packing_sim.object_model import GEOMETRIES
 
 from packing_planner.geometry.landing import landing_height_map
 from packing_planner.geometry.object_heightmaps import OrientedHeightmaps
@@ -45,6 +48,7 @@ class LoadedWorker:
     path: Path
     target: str = "choice"  # "choice": the highest score wins; "stability": HM's first predicted stable
     rank_prior: tuple[float, ...] = ()  # added to the score of HM's k-th candidate (distillation's rank_prior)
+    object_geometry: str = "visual"  # the object heightmaps it was trained on (and plans with)
 
 
 def load_worker(path: Path) -> LoadedWorker:
@@ -68,8 +72,11 @@ def load_worker(path: Path) -> LoadedWorker:
     prior = tuple(float(v) for v in saved.get("rank_prior") or ())
     if not all(np.isfinite(prior)):
         raise CheckpointError(f"worker checkpoint {path} has a rank prior that is not finite: {prior}")
+    geometry = saved.get("object_geometry", "visual")
+    if geometry not in GEOMETRIES:
+        raise CheckpointError(f"worker checkpoint {path} names object geometry {geometry!r}, not one of {GEOMETRIES}")
     return LoadedWorker(net, int(train["factor"]), int(train.get("candidates", 8)), bf16, Path(path),
-                        str(train.get("target", "choice")), prior)
+                        str(train.get("target", "choice")), prior, geometry)
 
 
 class LearnedPlacement(HeightmapMinimization):
@@ -80,6 +87,7 @@ class LearnedPlacement(HeightmapMinimization):
     def __init__(self, box: BoxSpec, heuristics: HeuristicConfig, worker: LoadedWorker) -> None:
         super().__init__(box, heuristics)
         self.worker = worker
+        self.object_geometry = worker.object_geometry  # the episode builds its object heightmaps of this
 
     def choose(self, box_heightmap: np.ndarray, heightmaps: Sequence[OrientedHeightmaps]) -> PlacementChoice | None:
         candidates, pooled = self._candidates(box_heightmap, heightmaps)

@@ -214,7 +214,8 @@ class _Learners:
 
     def policies(self, config: PackingConfig, epsilon: float, rng: np.random.Generator, bf16: bool) -> tuple:
         """(sequence, placement) of a rollout (epsilon > 0) or a validation episode (epsilon 0)."""
-        worker = LoadedWorker(self.worker.net, self.factor, self.candidates, bf16, Path("(training)"), "q")
+        worker = LoadedWorker(self.worker.net, self.factor, self.candidates, bf16, Path("(training)"), "q",
+                              object_geometry=config.heightmaps.object_geometry)
         placement = ExploringPlacement(config, worker, epsilon, rng)
         if self.manager is None:
             return BoundingBoxSequence(), placement
@@ -230,10 +231,14 @@ class _Learners:
             self.manager.load(saved["manager"])
 
 
-def _initial_learners(train: TrainQConfig, bf16: bool) -> _Learners:
+def _initial_learners(train: TrainQConfig, bf16: bool, config: PackingConfig) -> _Learners:
     """The stage-1 (or a fresh) worker and, when asked for, the distilled manager."""
     if train.worker_init:
         stage1 = load_worker(Path(train.worker_init))
+        if stage1.object_geometry != config.heightmaps.object_geometry:
+            raise ValueError(f"worker_init {train.worker_init} was trained on {stage1.object_geometry} object "
+                             f"heightmaps; this run's config has heightmaps.object_geometry "
+                             f"{config.heightmaps.object_geometry!r}: use the config it was trained with")
         net, factor = stage1.net, stage1.factor
     else:
         net, factor = PlacementUNet(len(WORKER_CHANNELS), train.width), train.factor
@@ -295,7 +300,7 @@ def train_q(train: TrainQConfig, config: PackingConfig, models: Sequence[ObjectM
     chosen_models = [m for m in models if m.difficulty == train.set] or list(models)
     torch.manual_seed(train.seed)
     bf16 = bf16_supported()
-    learners = _initial_learners(train, bf16)
+    learners = _initial_learners(train, bf16, config)
     rng = np.random.default_rng(train.seed)
     episode, rows = 0, []
     checkpoint = out / CHECKPOINT_NAME
@@ -383,6 +388,7 @@ def _save(out: Path, train: TrainQConfig, learners: _Learners, rng: np.random.Ge
                      "candidates": learners.candidates, "target": "q", "q_learning": asdict(train)}
     save_checkpoint(out / "worker.pt", {"model": half_precision(learners.worker.net.state_dict()),
                                         "train_config": worker_config, "channels": WORKER_CHANNELS,
+                                        "object_geometry": config.heightmaps.object_geometry,
                                         "episode": episode, "log": rows})
     if learners.manager is not None:
         settings = learners.manager_settings

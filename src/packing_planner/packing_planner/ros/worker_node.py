@@ -35,11 +35,12 @@ from packing_msgs_py import MessageValidationError, image_to_heightmap, pose_to_
 from packing_sim.node_runner import run_node, service_callback
 from packing_sim.config import BoxSpec, ConfigError
 from packing_planner.settings import PackingConfig
-from packing_sim.object_model import ObjectInstance
+from packing_sim.object_model import MeshError, ObjectInstance
+from packing_sim.object_sets import with_collision
 from packing_sim.object_views import ObjectHeightmapError
 from packing_sim.ros_config import declare_config_parameters, declare_node_parameter
 
-from packing_planner.evaluation.episode import PlacementDecision, PolicyPlacer
+from packing_planner.evaluation.episode import PlacementDecision, PolicyPlacer, policy_geometry
 from packing_planner.geometry.box_heightmap import HeightmapError, validate_heightmap
 from packing_planner.geometry.object_heightmaps import OrientedHeightmaps, oriented_heightmaps
 from packing_planner.geometry.orientations import orientation_set
@@ -88,7 +89,7 @@ class PlacementWorker:
         self.policies = NodePolicies("placement", PLACEMENTS, default_policy, checkpoint)
         self.cache_bytes = max(0.0, cache_mb) * 1e6
         self._orientations = orientation_set(config.orientations)
-        self._heightmaps: OrderedDict[tuple[str, float], list[OrientedHeightmaps]] = OrderedDict()
+        self._heightmaps: OrderedDict[tuple[str, float, str], list[OrientedHeightmaps]] = OrderedDict()
         self._policies: OrderedDict[tuple[str, str, int], PlacementPolicy] = OrderedDict()
 
     def decide(
@@ -110,7 +111,7 @@ class PlacementWorker:
         self.check_size(instance)
         if not fits_the_box(instance.extents, self.config.box):
             return None
-        maps = {instance.instance_id: self.heightmaps(instance, center_of_mass)}
+        maps = {instance.instance_id: self.heightmaps(instance, center_of_mass, policy_geometry(policy, self.config))}
         return PolicyPlacer(policy, maps, self.config.box.pixel_size, trials).decide(box_heightmap, instance)
 
     def box_heightmap(self, image) -> np.ndarray:
@@ -135,16 +136,24 @@ class PlacementWorker:
         """Bytes of the cached object heightmaps."""
         return sum(_maps_bytes(maps) for maps in self._heightmaps.values())
 
-    def heightmaps(self, instance: ObjectInstance, center_of_mass: np.ndarray) -> list[OrientedHeightmaps]:
-        """Per-orientation heightmaps of an instance, computed once per (mesh_path, scale), kept within cache_mb."""
-        key = (instance.model.mesh_path, instance.scale)
+    def heightmaps(
+        self, instance: ObjectInstance, center_of_mass: np.ndarray, geometry: str = "visual"
+    ) -> list[OrientedHeightmaps]:
+        """Per-orientation heightmaps of an instance's visual mesh or collision shape ("collision": its
+        convex decomposition, computed or loaded from the mesh cache), computed once per (mesh_path,
+        scale, geometry), kept within cache_mb."""
+        key = (instance.model.mesh_path, instance.scale, geometry)
         if key in self._heightmaps:
             self._heightmaps.move_to_end(key)
             return self._heightmaps[key]
         try:
-            mesh = instance.scaled_mesh()
-        except (OSError, ValueError) as err:
-            raise PlacementRequestError(f"cannot load mesh_path {instance.model.mesh_path!r}: {err}") from err
+            if geometry == "collision" and not instance.model.collision_path:
+                model = with_collision([instance.model], self.config)[0]
+                instance = ObjectInstance(instance.instance_id, model, instance.scale)
+            mesh = instance.scaled_mesh(geometry)
+        except (OSError, ValueError, MeshError) as err:
+            raise PlacementRequestError(f"cannot load the {geometry} shape of mesh_path "
+                                        f"{instance.model.mesh_path!r}: {err}") from err
         maps = oriented_heightmaps(
             mesh, self._orientations, self.config.box.pixel_size, self.config.heightmaps.height_quantum,
             center_of_mass,
