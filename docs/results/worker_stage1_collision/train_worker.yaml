@@ -1,0 +1,18 @@
+# `packing train worker --config config/train_worker.yaml`: stage 1 of the learned worker
+# (distilling a physics teacher's labels, from `packing label`, into the placement U-Net).
+# The values below are the built-in defaults (packing_planner.learning.distillation.TrainWorkerConfig).
+labels: out/labels_col       # packing label --config config/collision_objects.yaml --set hard --cases 80 (then easy, 60) --teacher bbox+hm-settled --out out/labels_col --workers 2
+out: out/train_worker_col
+seed: 0
+width: 16                   # U-Net base width (16-32-64-128)
+factor: 2                   # working resolution = box resolution / factor (100 x 100)
+temperature: 0.00005      # m^3: the median gap between the best two stable candidates (0.002 made the targets flat)
+learning_rate: 0.001        # Adam, the paper's first-stage rate
+batch_states: 8
+steps: 2500
+log_every: 50
+checkpoint_minutes: 5.0
+validation_cases: 4         # training cases held out for validation
+candidates: 8               # HM candidates the trained worker re-ranks when it plans
+target: choice              # choice (the teacher's pick) or stability (each candidate's settled-stable flag)
+rank_prior: true
