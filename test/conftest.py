@@ -75,6 +75,21 @@ def make_model(tmp_path):
     return make
 
 
+@pytest.fixture
+def slab_with_taller_collision(make_model):
+    """A 2 cm slab whose collision shape is a 4 cm box of the same footprint: the geometries' heightmaps differ."""
+    import dataclasses
+
+    import trimesh
+
+    slab = trimesh.creation.box(extents=(0.1, 0.06, 0.02))
+    slab.apply_translation((0, 0, 0.01))
+    tall = trimesh.creation.box(extents=(0.1, 0.06, 0.04))
+    tall.apply_translation((0, 0, 0.02))
+    parts = make_model("slab_parts", slab, parts=[tall])
+    return dataclasses.replace(make_model("slab", slab), collision_path=parts.collision_path)
+
+
 def _ell():
     import trimesh
 

@@ -200,10 +200,8 @@ def test_the_rank_prior_is_the_teachers_pick_rate_by_hm_rank_and_the_worker_adds
         TrainWorkerConfig(target="stability", rank_prior=True)
 
 
-def test_a_worker_plans_with_the_object_geometry_it_was_trained_on(labelled, tmp_path, make_model):
+def test_a_worker_plans_with_the_object_geometry_it_was_trained_on(labelled, tmp_path, slab_with_taller_collision):
     import dataclasses
-
-    import trimesh
 
     from packing_planner.evaluation.episode import case_heightmaps, policy_geometry
     from packing_planner.learning.learned_placement import load_worker
@@ -222,14 +220,7 @@ def test_a_worker_plans_with_the_object_geometry_it_was_trained_on(labelled, tmp
     _, hm = make_method("bbox-hm", CONFIG)
     assert policy_geometry(pp, CONFIG) == "collision" and policy_geometry(hm, CONFIG) == "visual"
 
-    # a slab whose collision part is twice as tall: the two geometries give different heightmaps
-    slab = trimesh.creation.box(extents=(0.1, 0.06, 0.02))
-    slab.apply_translation((0, 0, 0.01))
-    tall = trimesh.creation.box(extents=(0.1, 0.06, 0.04))
-    tall.apply_translation((0, 0, 0.02))
-    model = dataclasses.replace(make_model("slab", slab),
-                                collision_path=make_model("slab_parts", slab, parts=[tall]).collision_path)
-    case = [ObjectInstance(0, model, 1.0)]
+    case = [ObjectInstance(0, slab_with_taller_collision, 1.0)]
     visual_maps, _ = case_heightmaps(case, CONFIG, policy_geometry(hm, CONFIG))
     collision_maps, _ = case_heightmaps(case, CONFIG, policy_geometry(pp, CONFIG))
     assert visual_maps[0][0].height == pytest.approx(0.02, abs=0.003)

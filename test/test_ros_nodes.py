@@ -446,21 +446,11 @@ if __name__ == "__main__":
     sys.exit(pytest.main([__file__, "-q"]))
 
 
-def test_the_worker_nodes_object_heightmaps_are_of_the_geometry_its_policy_plans_with(make_model):
-    import dataclasses
-
-    import trimesh
-
+def test_the_worker_nodes_object_heightmaps_are_of_the_geometry_its_policy_plans_with(slab_with_taller_collision):
     from packing_planner.ros.worker_node import PlacementWorker
     from packing_sim.object_model import ObjectInstance
 
-    slab = trimesh.creation.box(extents=(0.1, 0.06, 0.02))
-    slab.apply_translation((0, 0, 0.01))
-    tall = trimesh.creation.box(extents=(0.1, 0.06, 0.04))
-    tall.apply_translation((0, 0, 0.02))
-    model = dataclasses.replace(make_model("slab", slab),
-                                collision_path=make_model("slab_parts", slab, parts=[tall]).collision_path)
-    instance = ObjectInstance(0, model, 1.0)
+    instance = ObjectInstance(0, slab_with_taller_collision, 1.0)
     worker = PlacementWorker(PackingConfig(), "hm")
     com = np.asarray(instance.center_of_mass)
     visual = worker.heightmaps(instance, com)
