@@ -457,3 +457,23 @@ def test_the_worker_nodes_object_heightmaps_are_of_the_geometry_its_policy_plans
     collision = worker.heightmaps(instance, com, "collision")
     assert visual[0].height == pytest.approx(0.02, abs=0.003) and collision[0].height == pytest.approx(0.04, abs=0.003)
     assert worker.heightmaps(instance, com, "collision") is collision  # cached per geometry
+
+
+def test_the_worker_node_decomposes_a_request_mesh_it_has_no_collision_shape_for(tmp_path):
+    import dataclasses
+
+    from packing_planner.ros.worker_node import PlacementRequestError, PlacementWorker
+    from packing_sim.object_model import ObjectInstance
+
+    from conftest import box_models
+
+    model = dataclasses.replace(box_models(tmp_path, PackingConfig(), ((0.1, 0.06, 0.03),))[0], collision_path="")
+    instance = ObjectInstance(0, model, 1.0)
+    worker = PlacementWorker(PackingConfig(), "hm")
+    maps = worker.heightmaps(instance, np.asarray(instance.center_of_mass), "collision")
+    assert maps[0].height == pytest.approx(0.03, abs=0.004)  # a box's convex decomposition is the box
+    broken = tmp_path / "broken.obj"
+    broken.write_text("not a mesh")
+    with pytest.raises(PlacementRequestError, match="cannot load the collision shape"):
+        worker.heightmaps(ObjectInstance(1, dataclasses.replace(model, mesh_path=str(broken), source_path=str(broken)),
+                                         1.0), np.zeros(3), "collision")
