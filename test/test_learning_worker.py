@@ -168,8 +168,8 @@ def test_the_rank_prior_is_the_teachers_pick_rate_by_hm_rank_and_the_worker_adds
     import dataclasses
 
     from packing_planner.geometry.object_heightmaps import instance_heightmaps
-    from packing_planner.learning.distillation import prior_logits, rank_prior
-    from packing_planner.learning.learned_placement import LearnedPlacement, load_worker
+    from packing_planner.learning.distillation import rank_prior
+    from packing_planner.learning.learned_placement import LearnedPlacement, load_worker, prior_logits
     from packing_sim.object_model import ObjectInstance
 
     models, labels = labelled

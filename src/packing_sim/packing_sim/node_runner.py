@@ -81,7 +81,8 @@ def _spin_until_stopped(
     faulthandler.enable()  # a crash in native code prints the Python stack to stderr (see packing bringup)
     logging.basicConfig(level=logging.WARNING)
     stop = StopRequest()
-    previous = {sig: signal.signal(sig, stop) for sig in (signal.SIGINT, signal.SIGTERM)}
+    for sig in (signal.SIGINT, signal.SIGTERM):  # kept until the process leaves (run_node)
+        signal.signal(sig, stop)
     rclpy.init(args=args, signal_handler_options=SignalHandlerOptions.NO)
     executor = MultiThreadedExecutor(num_threads=threads)
     node = None
@@ -108,8 +109,6 @@ def _spin_until_stopped(
         if node is not None:
             node.destroy_node()
         rclpy.try_shutdown()
-        for sig, handler in previous.items():
-            signal.signal(sig, handler)
 
 
 def _exit_watchdog(name: str) -> threading.Timer:

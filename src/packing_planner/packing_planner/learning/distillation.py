@@ -31,6 +31,7 @@ from tqdm import tqdm
 
 from packing_sim.object_model import ObjectModel
 
+from packing_planner.learning.learned_placement import prior_logits
 from packing_planner.learning.placement_net import PlacementUNet
 from packing_planner.learning.student_inputs import CHANNELS
 from packing_planner.learning.training_io import TrainingRun, gradient_step, plot_curve, save_checkpoint, write_log
@@ -76,14 +77,6 @@ def rank_prior(states: LabelledStates, indices: Sequence[int]) -> np.ndarray:
     for t in targets:
         counts[: len(t)] += t
     return np.log(counts / counts.sum()).astype(np.float32)
-
-
-def prior_logits(prior: Sequence[float], count: int) -> np.ndarray:
-    """The prior's first `count` entries (ranks past its end get its smallest value); zeros without a prior."""
-    prior = np.asarray(prior, dtype=np.float32)
-    if prior.size == 0:
-        return np.zeros(count, np.float32)
-    return np.concatenate([prior, np.full(max(count - prior.size, 0), prior.min(), np.float32)])[:count]
 
 
 def candidate_scores(net: PlacementUNet, samples: Sequence[WorkerSample]) -> list[torch.Tensor]:

@@ -27,7 +27,6 @@ from packing_sim.object_model import GEOMETRIES
 
 from packing_planner.geometry.landing import landing_height_map
 from packing_planner.geometry.object_heightmaps import OrientedHeightmaps
-from packing_planner.learning.distillation import prior_logits
 from packing_planner.learning.placement_net import PlacementUNet, bf16_supported
 from packing_planner.learning.student_inputs import CHANNELS, orientation_planes
 from packing_planner.learning.training_io import read_checkpoint
@@ -77,6 +76,14 @@ def load_worker(path: Path) -> LoadedWorker:
         raise CheckpointError(f"worker checkpoint {path} names object geometry {geometry!r}, not one of {GEOMETRIES}")
     return LoadedWorker(net, int(train["factor"]), int(train.get("candidates", 8)), bf16, Path(path),
                         str(train.get("target", "choice")), prior, geometry)
+
+
+def prior_logits(prior: Sequence[float], count: int) -> np.ndarray:
+    """The prior's first `count` entries (ranks past its end get its smallest value); zeros without a prior."""
+    prior = np.asarray(prior, dtype=np.float32)
+    if prior.size == 0:
+        return np.zeros(count, np.float32)
+    return np.concatenate([prior, np.full(max(count - prior.size, 0), prior.min(), np.float32)])[:count]
 
 
 class LearnedPlacement(HeightmapMinimization):
