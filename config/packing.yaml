@@ -54,7 +54,7 @@ heuristics:
   stable_min_tilt: 0.2      # rad of tilt before the centre of mass leaves the support
   contact_candidates: 64    # hm-contact re-ranks this many of HM's best candidates
   contact_weight: 2.0       # hm-contact: HM score minus this times the side contact
-  teacher_candidates: 8     # HM-ranked candidates hm-check / hm-settled try in physics
+  teacher_candidates: 32    # HM-ranked candidates hm-check / hm-settled try in physics
   bestfit_candidates: 10    # objects (largest bounding box first) the bestfit sequence teacher scores
   bestfit_tolerance: 0.0    # ratios within this fraction of the best tie; the largest mesh volume goes first
   bestfit_late_candidates: 0  # candidates once the box is bestfit_late_fill full (0: bestfit_candidates throughout)
