@@ -133,10 +133,13 @@ def report(records: list[dict]) -> None:
         key = f"eq{tolerance}"
         verdict = np.array([r[key] for r in records])
         picks = [next((t for t in trials if t[key]), trials[0])["stable"] for trials in by_state.values()]
+        rejected = [trials for trials in by_state.values() if not trials[0][key]]
+        switched = [trials for trials in rejected if any(t[key] for t in trials)]
         print(f"contacts within {tolerance * 1000:.0f} mm: in equilibrium {verdict.mean():.3f}, agrees with "
               f"physics {np.mean(verdict == stable):.3f} (P(stable | eq) {stable[verdict].mean():.3f}, "
               f"P(stable | not eq) {stable[~verdict].mean():.3f}); as hm-check's rule its picks are stable "
-              f"in {np.mean(picks):.3f}")
+              f"in {np.mean(picks):.3f}; HM's first rejected in {len(rejected)} states, another candidate "
+              f"accepted in {len(switched)} of them")
 
 
 if __name__ == "__main__":
