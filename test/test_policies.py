@@ -197,6 +197,12 @@ def test_hm_contact_prefers_a_slot_between_blocks_to_the_corner():
     assert footprint_corner(plain.row, plain.col, (10, 10)) == (0, 0)
     assert footprint_corner(contact.row, contact.col, (10, 10)) == (0, 90)
     assert contact.z == 0.0
+    # its candidates: HM's first contact_candidates in HM's order, scored by the teacher (the choice the best)
+    kept = contact.candidates
+    assert (kept.row[0], kept.col[0]) == (plain.row, plain.col)
+    best = int(np.argmax(kept.score))
+    assert (kept.row[best], kept.col[best]) == (contact.row, contact.col)
+    assert kept.score[best] > kept.score[0]
     unweighted = ContactHM(BOX, HeuristicConfig(hm_resolution=200, contact_candidates=100_000, contact_weight=0.0))
     same = unweighted.choose(box, [oriented])
     assert footprint_corner(same.row, same.col, (10, 10)) == (0, 0)

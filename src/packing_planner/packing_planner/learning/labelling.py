@@ -169,13 +169,13 @@ class Visitor:
 
 
 def teacher_role(teacher: str) -> str:
-    """WORKER for a physics placement teacher, MANAGER for a sequence teacher; ValueError for anything else."""
+    """WORKER for a placement teacher (physics or hm-contact), MANAGER for a sequence teacher; ValueError otherwise."""
     sequence, placement = method_parts(teacher)
     if SEQUENCES[sequence].teacher:
         return MANAGER
-    if PLACEMENTS[placement].needs_simulator:
+    if PLACEMENTS[placement].needs_simulator or PLACEMENTS[placement].teacher:
         return WORKER
-    placements = ", ".join(name for name, kind in PLACEMENTS.items() if kind.needs_simulator)
+    placements = ", ".join(name for name, kind in PLACEMENTS.items() if kind.needs_simulator or kind.teacher)
     sequences = ", ".join(name for name, kind in SEQUENCES.items() if kind.teacher)
     raise ValueError(f"teacher {teacher!r} is no teacher: use SEQUENCE+PLACEMENT with PLACEMENT in {placements} "
                      f"(worker labels) or SEQUENCE in {sequences} (manager labels)")

@@ -103,9 +103,13 @@ class LabelledStates(ShardStates):
         return WorkerSample(planes, np.searchsorted(order, orientations), cell, self.target(index),
                             int(a["case_seed"]), (scores > -UNSTABLE_PENALTY / 2).astype(np.float32))
 
+    def teacher_scores(self, index: int) -> np.ndarray:
+        """The teacher's scores of state `index`'s tried candidates, in HM's order (higher is better)."""
+        a, i = self._row(index)
+        return a["score"][i][np.isfinite(a["score"][i])].astype(np.float64)
+
     def target(self, index: int) -> np.ndarray:
         """State `index`'s target over its tried candidates (in HM's order), without building its planes."""
-        a, i = self._row(index)
-        scores = a["score"][i][np.isfinite(a["score"][i])].astype(np.float64)
+        scores = self.teacher_scores(index)
         weights = np.exp((scores - scores.max()) / self.temperature)
         return (weights / weights.sum()).astype(np.float32)

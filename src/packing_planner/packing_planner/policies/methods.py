@@ -50,7 +50,7 @@ class PolicyKind(Generic[P]):
     build: Callable[[PackingConfig, int, Any], P]  # model: what load returned, None for a heuristic
     load: Callable[[Path], Any] | None = None  # reads a checkpoint file; None: a heuristic (takes none)
     needs_simulator: bool = False  # checks its choices in physics: needs a simulator that tries placements
-    teacher: bool = False  # a sequence teacher: keeps per-object scores a manager is distilled from
+    teacher: bool = False  # keeps scores a student is distilled from: per object (sequence), per candidate (placement)
     shipped: Path | None = None  # the committed checkpoint a learned policy loads when given none
 
     def checkpoint(self, given: str | Path | None) -> str | Path | None:
@@ -97,7 +97,7 @@ PLACEMENTS: dict[str, PolicyKind[PlacementPolicy]] = {
     "hm": PolicyKind(lambda config, seed, model: HeightmapMinimization(config.box, config.heuristics)),
     "stable-hm": PolicyKind(lambda config, seed, model: StableHeightmapMinimization(config.box, config.heuristics)),
     "hm-j": PolicyKind(lambda config, seed, model: ObjectiveGreedyHM(config.box, config.heuristics, config.objective)),
-    "hm-contact": PolicyKind(lambda config, seed, model: ContactHM(config.box, config.heuristics)),
+    "hm-contact": PolicyKind(lambda config, seed, model: ContactHM(config.box, config.heuristics), teacher=True),
     "packit": PolicyKind(lambda config, seed, model: PackItPlacement(config.box)),
     "hm-check": PolicyKind(lambda config, seed, model: CheckedHM(config.box, config.heuristics), needs_simulator=True),
     "hm-settled": PolicyKind(

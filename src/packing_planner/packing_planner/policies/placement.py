@@ -219,7 +219,9 @@ class ContactHM(HeightmapMinimization):
     the object's bottom, at most the object's height: the area of its sides
     that touch something, in HM's units (metres summed over coarse pixels).
     The candidates are ranked by HM's score minus `heuristics.contact_weight`
-    times it; the rest keep HM's order after them.
+    times it; the rest keep HM's order after them. The choice keeps those
+    candidates in HM's order with the teacher's scores (minus HM's score
+    plus the weighted contact, higher is better): what a student learns from.
     """
 
     name = "hm-contact"
@@ -230,11 +232,32 @@ class ContactHM(HeightmapMinimization):
             raise ValueError(f"heuristics.contact_weight must be >= 0 and heuristics.contact_candidates >= 1, got "
                              f"{heuristics.contact_weight} and {heuristics.contact_candidates}")
 
+    def _search(
+        self, box_heightmap: np.ndarray, heightmaps: Sequence[OrientedHeightmaps]
+    ) -> PlacementChoice | None:
+        candidates, pooled = super()._candidates(box_heightmap, heightmaps)
+        if candidates.score.size == 0:
+            return None
+        scores = self._contact_scores(box_heightmap, heightmaps, candidates, pooled)
+        head = replace(CoarseCandidates(*(getattr(candidates, f.name)[: scores.size] for f in fields(CoarseCandidates))),
+                       score=scores)
+        best = int(np.lexsort((np.arange(scores.size), scores))[0])
+        ranked = full_resolution_candidates(head, heightmaps, pooled, self._factor)
+        return replace(self._refine(box_heightmap, heightmaps, pooled, candidates, best), candidates=ranked)
+
     def _candidates(self, box_heightmap, heightmaps):
         candidates, pooled = super()._candidates(box_heightmap, heightmaps)
-        n = min(self._heuristics.contact_candidates, candidates.score.size)
-        if n == 0:
+        if candidates.score.size == 0:
             return candidates, pooled
+        scores = self._contact_scores(box_heightmap, heightmaps, candidates, pooled)
+        n = scores.size
+        head = np.lexsort((np.arange(n), scores))
+        order = np.concatenate([head, np.arange(n, candidates.score.size)])
+        return CoarseCandidates(*(getattr(candidates, f.name)[order] for f in fields(CoarseCandidates))), pooled
+
+    def _contact_scores(self, box_heightmap, heightmaps, candidates, pooled) -> np.ndarray:
+        """HM's score minus the weighted side contact of HM's first contact_candidates (lower is better)."""
+        n = min(self._heuristics.contact_candidates, candidates.score.size)
         coarse_box = downsample_max(box_heightmap, self._factor) if self._factor > 1 else box_heightmap
         walled = np.pad(coarse_box.astype(np.float64), 1, constant_values=self._box.height)
         rings: dict[int, np.ndarray] = {}
@@ -247,9 +270,7 @@ class ContactHM(HeightmapMinimization):
             i, j = footprint_corner(int(candidates.row[k]), int(candidates.col[k]), pooled[index].bottom.shape)
             patch = walled[i : i + ring.shape[0], j : j + ring.shape[1]]  # the ring's corner in the padded box
             contact[k] = np.clip(patch[ring] - candidates.z[k], 0.0, heightmaps[index].height).sum()
-        head = np.lexsort((np.arange(n), candidates.score[:n] - self._heuristics.contact_weight * contact))
-        order = np.concatenate([head, np.arange(n, candidates.score.size)])
-        return CoarseCandidates(*(getattr(candidates, f.name)[order] for f in fields(CoarseCandidates))), pooled
+        return candidates.score[:n] - self._heuristics.contact_weight * contact
 
 
 def _ring(footprint: np.ndarray) -> np.ndarray:
