@@ -218,10 +218,10 @@ class ContactHM(HeightmapMinimization):
     of how far the neighbour (a wall counts as the lid's height) rises above
     the object's bottom, at most the object's height: the area of its sides
     that touch something, in HM's units (metres summed over coarse pixels).
-    The candidates are ranked by HM's score minus `heuristics.contact_weight`
-    times it; the rest keep HM's order after them. The choice keeps those
-    candidates in HM's order with the teacher's scores (minus HM's score
-    plus the weighted contact, higher is better): what a student learns from.
+    The best by HM's score minus `heuristics.contact_weight` times it is
+    the choice, which keeps those candidates in HM's order with the
+    teacher's scores (minus HM's score plus the weighted contact, higher is
+    better): what a student learns from.
     """
 
     name = "hm-contact"
@@ -235,7 +235,7 @@ class ContactHM(HeightmapMinimization):
     def _search(
         self, box_heightmap: np.ndarray, heightmaps: Sequence[OrientedHeightmaps]
     ) -> PlacementChoice | None:
-        candidates, pooled = super()._candidates(box_heightmap, heightmaps)
+        candidates, pooled = self._candidates(box_heightmap, heightmaps)
         if candidates.score.size == 0:
             return None
         scores = self._contact_scores(box_heightmap, heightmaps, candidates, pooled)
@@ -244,16 +244,6 @@ class ContactHM(HeightmapMinimization):
         best = int(np.lexsort((np.arange(scores.size), scores))[0])
         ranked = full_resolution_candidates(head, heightmaps, pooled, self._factor)
         return replace(self._refine(box_heightmap, heightmaps, pooled, candidates, best), candidates=ranked)
-
-    def _candidates(self, box_heightmap, heightmaps):
-        candidates, pooled = super()._candidates(box_heightmap, heightmaps)
-        if candidates.score.size == 0:
-            return candidates, pooled
-        scores = self._contact_scores(box_heightmap, heightmaps, candidates, pooled)
-        n = scores.size
-        head = np.lexsort((np.arange(n), scores))
-        order = np.concatenate([head, np.arange(n, candidates.score.size)])
-        return CoarseCandidates(*(getattr(candidates, f.name)[order] for f in fields(CoarseCandidates))), pooled
 
     def _contact_scores(self, box_heightmap, heightmaps, candidates, pooled) -> np.ndarray:
         """HM's score minus the weighted side contact of HM's first contact_candidates (lower is better)."""
