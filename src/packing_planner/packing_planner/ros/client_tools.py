@@ -185,10 +185,15 @@ def call_service(service: str, spec: CaseSpec, method: str, time_budget: float, 
     return 0 if response.success else 1
 
 
+FEEDBACK_GRACE_S = 1.0  # s the result waits for feedback still on its way (feedback and result travel apart)
+
+
 def send_goal(spec: CaseSpec, method: str, time_budget: float, timeout: float, out: TextIO = sys.stdout,
               namespace: str = "", cancel_after: int = 0, execute: bool = False) -> int:
     """`packing send-goal`: a `pack` goal; one line per feedback as it comes, then the result as YAML.
 
+    The feedback of the last placements may reach the client after the result (a topic and a
+    service): the result waits up to FEEDBACK_GRACE_S for one feedback line per placement it holds.
     cancel_after > 0 cancels the goal after that many placements. 0 if the result is a success.
     """
     from packing_msgs.action import Pack
@@ -215,6 +220,7 @@ def send_goal(spec: CaseSpec, method: str, time_budget: float, timeout: float, o
             out.write(f"feedback: {fb.placed}/{fb.total} placed object {fb.placement.object_id} "
                       f"({fb.placement.object_name}) at ({position.x:.3f}, {position.y:.3f}, {position.z:.3f}) m\n")
             out.flush()
+            outcome["feedback"] = outcome.get("feedback", 0) + 1
             if cancel_after and fb.placed >= cancel_after and "handle" in outcome and "cancel" not in outcome:
                 outcome["cancel"] = outcome["handle"].cancel_goal_async()
 
@@ -237,6 +243,10 @@ def send_goal(spec: CaseSpec, method: str, time_budget: float, timeout: float, o
             failure = sending.exception() if sending.done() else None
             raise RosCliError(f"action {name} gave no result within {timeout:g} s"
                               + (f" (sending the goal failed: {failure})" if failure else ""))
+        if "result" in outcome:
+            deadline = time.monotonic() + FEEDBACK_GRACE_S
+            while outcome.get("feedback", 0) < len(outcome["result"].result.placements) and time.monotonic() < deadline:
+                time.sleep(0.01)
         client.destroy()
     if outcome.get("rejected"):
         raise RosCliError(f"action {name} rejected the goal")
