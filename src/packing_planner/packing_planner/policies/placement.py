@@ -156,8 +156,14 @@ class HeightmapMinimization:
         candidates, pooled = self._candidates(box_heightmap, heightmaps)
         if candidates.score.size == 0:
             return None
-        ranked = full_resolution_candidates(candidates, heightmaps, pooled, self._factor)
-        return replace(self._refine(box_heightmap, heightmaps, pooled, candidates, 0), candidates=ranked)
+        kept, best = self._ranking(box_heightmap, heightmaps, candidates, pooled)
+        ranked = full_resolution_candidates(kept, heightmaps, pooled, self._factor)
+        return replace(self._refine(box_heightmap, heightmaps, pooled, candidates, best), candidates=ranked)
+
+    def _ranking(self, box_heightmap, heightmaps, candidates: CoarseCandidates, pooled
+                 ) -> tuple[CoarseCandidates, int]:
+        """The candidates the choice keeps (scores lower-is-better) and the index of the chosen one: HM's first."""
+        return candidates, 0
 
     def _candidates(self, box_heightmap, heightmaps):
         return hm_candidates(
@@ -232,18 +238,13 @@ class ContactHM(HeightmapMinimization):
             raise ValueError(f"heuristics.contact_weight must be >= 0 and heuristics.contact_candidates >= 1, got "
                              f"{heuristics.contact_weight} and {heuristics.contact_candidates}")
 
-    def _search(
-        self, box_heightmap: np.ndarray, heightmaps: Sequence[OrientedHeightmaps]
-    ) -> PlacementChoice | None:
-        candidates, pooled = self._candidates(box_heightmap, heightmaps)
-        if candidates.score.size == 0:
-            return None
+    def _ranking(self, box_heightmap, heightmaps, candidates: CoarseCandidates, pooled
+                 ) -> tuple[CoarseCandidates, int]:
+        """HM's first contact_candidates with their contact scores, and the best of them."""
         scores = self._contact_scores(box_heightmap, heightmaps, candidates, pooled)
         head = replace(CoarseCandidates(*(getattr(candidates, f.name)[: scores.size] for f in fields(CoarseCandidates))),
                        score=scores)
-        best = int(np.lexsort((np.arange(scores.size), scores))[0])
-        ranked = full_resolution_candidates(head, heightmaps, pooled, self._factor)
-        return replace(self._refine(box_heightmap, heightmaps, pooled, candidates, best), candidates=ranked)
+        return head, int(np.lexsort((np.arange(scores.size), scores))[0])
 
     def _contact_scores(self, box_heightmap, heightmaps, candidates, pooled) -> np.ndarray:
         """HM's score minus the weighted side contact of HM's first contact_candidates (lower is better)."""
