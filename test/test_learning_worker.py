@@ -5,7 +5,12 @@ from conftest import box_models
 
 torch = pytest.importorskip("torch")
 
-from packing_planner.learning.distillation import CHECKPOINT_NAME, TrainWorkerConfig, train_worker  # noqa: E402
+from packing_planner.learning.distillation import (  # noqa: E402
+    CHECKPOINT_NAME,
+    WEIGHTS_NAME,
+    TrainWorkerConfig,
+    train_worker,
+)
 from packing_planner.learning.labelling import run_labelling  # noqa: E402
 from packing_planner.learning.placement_net import PlacementUNet  # noqa: E402
 from packing_planner.learning.label_shards import shard_paths  # noqa: E402
@@ -73,6 +78,10 @@ def test_tiny_distillation_lowers_the_loss_and_resumes_bit_for_bit(labelled, tmp
     second = torch.load(tmp_path / "resumed" / CHECKPOINT_NAME, weights_only=False)["model"]
     assert all(torch.equal(first[name], second[name]) for name in first)
 
+    shipped = torch.load(tmp_path / "resumed" / WEIGHTS_NAME, weights_only=False)  # what ships: fp16, no Adam
+    assert "optimizer" not in shipped and shipped["step"] == 30
+    assert all(torch.equal(first[name].half(), shipped["model"][name]) for name in first)
+
 
 @pytest.fixture(scope="module")
 def tiny_checkpoint(labelled, tmp_path_factory):
@@ -120,7 +129,8 @@ def test_the_shipped_worker_checkpoint_loads_and_is_small():
     shipped = PLACEMENTS["pp"].shipped
     assert shipped.stat().st_size < 20e6
     worker = load_worker(shipped)
-    assert worker.factor == 2 and worker.candidates == 8 and worker.path == shipped
+    assert worker.factor == 2 and worker.candidates == 64 and worker.path == shipped
+    assert worker.object_geometry == "collision" and len(worker.rank_prior) == 64  # the hm-contact student
 
 
 def test_the_shipped_training_yaml_equals_the_defaults():
@@ -188,6 +198,7 @@ def test_the_rank_prior_is_the_teachers_pick_rate_by_hm_rank_and_the_worker_adds
                                    validation_cases=1, rank_prior=True), CONFIG, models, progress=False)
     worker = load_worker(out / CHECKPOINT_NAME)
     assert len(worker.rank_prior) == len(prior) and np.all(np.isfinite(worker.rank_prior))
+    assert load_worker(out / WEIGHTS_NAME).rank_prior == worker.rank_prior  # the shipped weights keep it
     with_prior = LearnedPlacement(CONFIG.box, CONFIG.heuristics, worker)
     without = LearnedPlacement(CONFIG.box, CONFIG.heuristics, dataclasses.replace(worker, rank_prior=()))
     empty = np.zeros(CONFIG.box.shape, np.float32)
@@ -216,6 +227,7 @@ def test_a_worker_plans_with_the_object_geometry_it_was_trained_on(labelled, tmp
                                    validation_cases=1), collision, models, progress=False)
     checkpoint = out / CHECKPOINT_NAME
     assert load_worker(checkpoint).object_geometry == "collision"
+    assert load_worker(out / WEIGHTS_NAME).object_geometry == "collision"
     _, pp = make_method("bbox-pp", CONFIG, placement_checkpoint=checkpoint)  # a visual config
     _, hm = make_method("bbox-hm", CONFIG)
     assert policy_geometry(pp, CONFIG) == "collision" and policy_geometry(hm, CONFIG) == "visual"

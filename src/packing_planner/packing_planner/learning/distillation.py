@@ -16,7 +16,8 @@ Steps run with bf16 autocast and channels_last where the CPU supports bf16
 (2-3 x faster here), fp32 otherwise or with PACKING_FP32=1 (the tests).
 Resumable bit for bit: a checkpoint (every `checkpoint_minutes` and at the
 end) holds the model, Adam's state, the step and both random generators; the
-CSV log and a PNG learning curve sit beside it.
+CSV log and a PNG learning curve sit beside it, and `worker.pt` (float16
+weights, no optimizer state: what ships) loads as a `pp` checkpoint.
 """
 from __future__ import annotations
 
@@ -34,12 +35,20 @@ from packing_sim.object_model import ObjectModel
 from packing_planner.learning.learned_placement import prior_logits
 from packing_planner.learning.placement_net import PlacementUNet
 from packing_planner.learning.student_inputs import CHANNELS
-from packing_planner.learning.training_io import TrainingRun, gradient_step, plot_curve, save_checkpoint, write_log
+from packing_planner.learning.training_io import (
+    TrainingRun,
+    gradient_step,
+    half_precision,
+    plot_curve,
+    save_checkpoint,
+    write_log,
+)
 from packing_planner.learning.label_shards import shard_paths
 from packing_planner.learning.worker_data import SYMMETRIES, LabelledStates, WorkerSample
 from packing_planner.settings import PackingConfig
 
 CHECKPOINT_NAME = "checkpoint.pt"
+WEIGHTS_NAME = "worker.pt"  # what ships: float16 weights, config, rank prior and geometry (no optimizer state)
 LOG_FIELDS = ("step", "train_loss", "validation_loss", "validation_agreement", "seconds")
 
 
@@ -147,7 +156,7 @@ def train_worker(
     train: TrainWorkerConfig, config: PackingConfig, models: Sequence[ObjectModel], resume: bool = False,
     progress: bool = True,
 ) -> dict[str, Any]:
-    """Run (or resume) stage 1; returns the last log row. Writes OUT/checkpoint.pt, log.csv, curve.png."""
+    """Run (or resume) stage 1; returns the last log row. Writes OUT/checkpoint.pt, worker.pt, log.csv, curve.png."""
     out = Path(train.out)
     out.mkdir(parents=True, exist_ok=True)
     states = LabelledStates(shard_paths(train.labels), config, models, train.factor, train.temperature)
@@ -176,14 +185,21 @@ def train_worker(
                 bar.set_postfix(loss=f"{rows[-1]['train_loss']:.3f}", agree=f"{rows[-1]['validation_agreement']:.2f}")
             if time.monotonic() - last_save > 60 * train.checkpoint_minutes or step == train.steps:
                 run.step, run.rows = step, rows
-                save_checkpoint(checkpoint, {**run.state(), "train_config": asdict(train), "channels": CHANNELS,
-                                             "rank_prior": prior,
-                                             "object_geometry": config.heightmaps.object_geometry})
+                described = {"train_config": asdict(train), "channels": CHANNELS, "rank_prior": prior,
+                             "object_geometry": config.heightmaps.object_geometry}
+                save_checkpoint(checkpoint, {**run.state(), **described})
+                save_checkpoint(out / WEIGHTS_NAME, shippable_worker({**run.state(), **described}))
                 last_save = time.monotonic()
     write_log(out / "log.csv", rows, LOG_FIELDS)
     plot_curve(out / "curve.png", rows, "distillation loss",
                [("validation_agreement", "validation agreement with the teacher")])
     return rows[-1] if rows else {}
+
+
+def shippable_worker(saved: dict[str, Any]) -> dict[str, Any]:
+    """A stage-1 checkpoint as it ships: float16 weights and what planning needs, no optimizer or generators."""
+    keep = ("train_config", "channels", "rank_prior", "object_geometry", "step", "log")
+    return {"model": half_precision(saved["model"]), **{key: saved[key] for key in keep if key in saved}}
 
 
 def _log_row(net: PlacementUNet, states: LabelledStates, validation: list[int], step: int, loss: float,
