@@ -185,10 +185,10 @@ def train_worker(
                 bar.set_postfix(loss=f"{rows[-1]['train_loss']:.3f}", agree=f"{rows[-1]['validation_agreement']:.2f}")
             if time.monotonic() - last_save > 60 * train.checkpoint_minutes or step == train.steps:
                 run.step, run.rows = step, rows
-                described = {"train_config": asdict(train), "channels": CHANNELS, "rank_prior": prior,
-                             "object_geometry": config.heightmaps.object_geometry}
-                save_checkpoint(checkpoint, {**run.state(), **described})
-                save_checkpoint(out / WEIGHTS_NAME, shippable_worker({**run.state(), **described}))
+                saved = {**run.state(), "train_config": asdict(train), "channels": CHANNELS, "rank_prior": prior,
+                         "object_geometry": config.heightmaps.object_geometry}
+                save_checkpoint(checkpoint, saved)
+                save_checkpoint(out / WEIGHTS_NAME, shippable_worker(saved))
                 last_save = time.monotonic()
     write_log(out / "log.csv", rows, LOG_FIELDS)
     plot_curve(out / "curve.png", rows, "distillation loss",

@@ -49,7 +49,7 @@ from packing_planner.evaluation.episode import PolicyPlacer, StepAction, case_he
 from packing_planner.evaluation.rewards import StepReward
 from packing_planner.evaluation.shards import shard_inputs
 from packing_planner.policies.base import PlacementDecider, PlacementTrials, SequencePolicy
-from packing_planner.policies.methods import PLACEMENTS, SEQUENCES, make_method, method_parts, policy_factory
+from packing_planner.policies.methods import PLACEMENTS, SEQUENCES, PolicyKind, make_method, method_parts, policy_factory
 from packing_planner.policies.state import PackingState
 from packing_planner.settings import PackingConfig
 
@@ -168,14 +168,19 @@ class Visitor:
         return VisitedSequence(teacher, _visitor_factories[self](config, seed))
 
 
+def _labels_candidates(kind: PolicyKind) -> bool:
+    """A placement policy that keeps candidate scores to label: physics-tried ones or a geometric teacher's."""
+    return kind.needs_simulator or kind.teacher
+
+
 def teacher_role(teacher: str) -> str:
     """WORKER for a placement teacher (physics or hm-contact), MANAGER for a sequence teacher; ValueError otherwise."""
     sequence, placement = method_parts(teacher)
     if SEQUENCES[sequence].teacher:
         return MANAGER
-    if PLACEMENTS[placement].needs_simulator or PLACEMENTS[placement].teacher:
+    if _labels_candidates(PLACEMENTS[placement]):
         return WORKER
-    placements = ", ".join(name for name, kind in PLACEMENTS.items() if kind.needs_simulator or kind.teacher)
+    placements = ", ".join(name for name, kind in PLACEMENTS.items() if _labels_candidates(kind))
     sequences = ", ".join(name for name, kind in SEQUENCES.items() if kind.teacher)
     raise ValueError(f"teacher {teacher!r} is no teacher: use SEQUENCE+PLACEMENT with PLACEMENT in {placements} "
                      f"(worker labels) or SEQUENCE in {sequences} (manager labels)")
