@@ -17,6 +17,7 @@ from packing_planner import cli
 from packing_planner.evaluation import benchmark
 from packing_planner.evaluation.benchmark import Unit, next_unit, run_benchmark
 from packing_planner.evaluation.cases import load_set, prepare_case
+from packing_planner.evaluation.render import save_benchmark_png
 from packing_planner.evaluation.shards import ShardStore, shard_inputs
 from packing_planner.evaluation.statistics import format_paired_table, format_table, mean_ci95, paired_differences
 from packing_planner.cli import main
@@ -109,6 +110,22 @@ def test_paired_differences_match_a_hand_computation():
     assert paired["other"]["packed"] == {"mean": 0.0, "ci95": 0.0}
     table = format_paired_table(paired, "base")
     assert "base" in table.splitlines()[0] and "+1.00 ± 2.48" in table
+
+
+def test_benchmark_plot_adds_a_row_of_paired_differences(tmp_path):
+    def png_size(path):
+        header = path.read_bytes()[16:24]  # IHDR: width, height
+        return int.from_bytes(header[:4], "big"), int.from_bytes(header[4:], "big")
+
+    metric = {"mean": 0.5, "ci95": 0.1}
+    summary = {m: {k: metric for k in ("compactness", "pyramidality", "stability", "packed", "latency_s")}
+               for m in ("base", "new")}
+    paired = {"new": {k: {"mean": 0.02, "ci95": 0.01}
+                      for k in ("compactness", "pyramidality", "stability", "packed", "objective")}}
+    plain = save_benchmark_png(tmp_path / "plain.png", summary, "t")
+    with_paired = save_benchmark_png(tmp_path / "paired.png", summary, "t", paired, "base")
+    width, height = png_size(plain)
+    assert png_size(with_paired) == (width, 2 * height)
 
 
 def test_benchmark_cli_reports_paired_differences_from_the_baseline(tiny_set, tmp_path, capsys):

@@ -191,7 +191,7 @@ def cmd_benchmark(args: argparse.Namespace) -> int:
     json_path.write_text(json.dumps(result, indent=2))
     png_path = Path(args.png) if args.png else json_path.with_suffix(".png")
     title = f"{args.set} set, {args.cases} cases x {args.items} objects, seed {args.seed}"
-    save_benchmark_png(png_path, result["methods"], title)
+    save_benchmark_png(png_path, result["methods"], title, result.get("paired"), args.baseline)
     print(f"results written to {json_path.resolve()} and {png_path.resolve()}")
     return 0
 

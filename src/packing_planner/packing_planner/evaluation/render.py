@@ -53,8 +53,18 @@ def save_box_png(path: str | Path, rgb_view: np.ndarray, box_heightmap: np.ndarr
     return path
 
 
-def save_benchmark_png(path: str | Path, summary: Mapping[str, Mapping[str, Any]], title: str) -> Path:
-    """Bar charts (mean with 95% interval) of C, P, S, objects packed and latency per method."""
+def save_benchmark_png(
+    path: str | Path,
+    summary: Mapping[str, Mapping[str, Any]],
+    title: str,
+    paired: Mapping[str, Mapping[str, Mapping[str, float]]] | None = None,
+    baseline: str | None = None,
+) -> Path:
+    """Bar charts (mean with 95% interval) of C, P, S, objects packed and latency per method.
+
+    With `paired` (method -> metric -> mean, ci95) a second row shows each method's paired
+    difference from `baseline` with its interval against a zero line: the reading that counts.
+    """
     path = Path(path)
     path.parent.mkdir(parents=True, exist_ok=True)
     metrics = [
@@ -65,16 +75,35 @@ def save_benchmark_png(path: str | Path, summary: Mapping[str, Mapping[str, Any]
         ("latency_s", "latency (s/object)"),
     ]
     names = list(summary)
-    fig, axes = plt.subplots(1, len(metrics), figsize=(3.2 * len(metrics), 3.8))
+    rows = 2 if paired else 1
+    fig, axes = plt.subplots(rows, len(metrics), figsize=(3.2 * len(metrics), 3.8 * rows), squeeze=False)
     colours = plt.cm.tab10(np.arange(len(names)) % 10)
-    for ax, (key, label) in zip(axes, metrics):
+    for ax, (key, label) in zip(axes[0], metrics):
         means = [summary[n][key]["mean"] for n in names]
         errors = [summary[n][key]["ci95"] for n in names]
         ax.bar(range(len(names)), means, yerr=errors, color=colours, capsize=3)
         ax.set_xticks(range(len(names)), names, rotation=35, ha="right")
         ax.set_title(label)
+    if paired:
+        _paired_row(axes[1], paired, baseline, [colours[names.index(n)] for n in paired])
     fig.suptitle(title)
     fig.tight_layout()
     fig.savefig(path, dpi=100)
     plt.close(fig)
     return path
+
+
+def _paired_row(axes: Any, paired: Mapping[str, Mapping[str, Mapping[str, float]]], baseline: str | None,
+                colours: list[Any]) -> None:
+    """Per metric, each method's paired difference from the baseline (mean and 95 % interval)."""
+    metrics = [("compactness", "dC"), ("pyramidality", "dP"), ("stability", "dS"), ("packed", "d objects"),
+               ("objective", "dJ")]
+    names = list(paired)
+    for ax, (key, label) in zip(axes, metrics):
+        for row, (name, colour) in enumerate(zip(names, colours)):
+            ax.errorbar(paired[name][key]["mean"], row, xerr=paired[name][key]["ci95"], fmt="o", color=colour,
+                        capsize=3)
+        ax.axvline(0.0, color="grey", linewidth=1)
+        ax.set_yticks(range(len(names)), names)
+        ax.set_ylim(len(names) - 0.5, -0.5)
+        ax.set_title(f"{label} vs {baseline} (paired)")
