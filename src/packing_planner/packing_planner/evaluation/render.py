@@ -104,6 +104,7 @@ def _paired_row(axes: Any, paired: Mapping[str, Mapping[str, Mapping[str, float]
             ax.errorbar(paired[name][key]["mean"], row, xerr=paired[name][key]["ci95"], fmt="o", color=colour,
                         capsize=3)
         ax.axvline(0.0, color="grey", linewidth=1)
-        ax.set_yticks(range(len(names)), names)
+        ax.set_yticks(range(len(names)), names if ax is axes[0] else [])
         ax.set_ylim(len(names) - 0.5, -0.5)
-        ax.set_title(f"{label} vs {baseline} (paired)")
+        ax.set_title(f"{label} (paired)")
+    axes[0].set_ylabel(f"method - {baseline}, same cases")
