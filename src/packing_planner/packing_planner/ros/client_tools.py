@@ -120,10 +120,12 @@ class ClientSession:
         return self.node.create_subscription(message_type, topic, callback, qos)
 
     def close(self) -> None:
+        """Stop spinning, then destroy the node: destroyed while the spin thread builds its wait set,
+        its handles raise InvalidHandle in that thread."""
         self.executor.shutdown()
+        self._spinner.join(timeout=5.0)
         self.node.destroy_node()
         self._rclpy.try_shutdown(context=self.context)
-        self._spinner.join(timeout=5.0)
 
     def __enter__(self) -> ClientSession:
         return self
