@@ -12,6 +12,8 @@ import numpy as np  # noqa: E402
 
 from packing_sim.config import BoxSpec  # noqa: E402
 
+from packing_planner.evaluation.statistics import PAIRED_COLUMNS  # noqa: E402
+
 from packing_msgs_py.plan import PackingPlan  # noqa: E402
 
 
@@ -96,10 +98,8 @@ def save_benchmark_png(
 def _paired_row(axes: Any, paired: Mapping[str, Mapping[str, Mapping[str, float]]], baseline: str | None,
                 colours: list[Any]) -> None:
     """Per metric, each method's paired difference from the baseline (mean and 95 % interval)."""
-    metrics = [("compactness", "dC"), ("pyramidality", "dP"), ("stability", "dS"), ("packed", "d objects"),
-               ("objective", "dJ")]
     names = list(paired)
-    for ax, (key, label) in zip(axes, metrics):
+    for ax, (key, label, _) in zip(axes, PAIRED_COLUMNS):
         for row, (name, colour) in enumerate(zip(names, colours)):
             ax.errorbar(paired[name][key]["mean"], row, xerr=paired[name][key]["ci95"], fmt="o", color=colour,
                         capsize=3)

@@ -9,6 +9,9 @@ from scipy import stats
 
 METRICS = ("compactness", "pyramidality", "stability", "packed", "latency_s")
 PAIRED_METRICS = ("packed", "compactness", "pyramidality", "stability", "objective")
+# how paired differences are shown (table and plot): metric, column label, digits
+PAIRED_COLUMNS = (("compactness", "dC", 3), ("pyramidality", "dP", 3), ("stability", "dS", 3),
+                  ("packed", "d# obj", 2), ("objective", "dJ", 3))
 
 
 def mean_ci95(values: Sequence[float]) -> dict[str, float]:
@@ -64,13 +67,10 @@ def format_table(summary: dict[str, dict[str, Any]]) -> str:
 def format_paired_table(paired: dict[str, dict[str, dict[str, float]]], baseline: str) -> str:
     """Method - baseline on the same cases: C, P, S, objects packed and J (mean ± 95 %)."""
     title = f"paired difference from {baseline} (method - {baseline} per case, mean ± 95 %)"
-    header = f"{'method':<22}{'dC':>17}{'dP':>17}{'dS':>17}{'d# obj':>17}{'dJ':>17}"
+    header = f"{'method':<22}" + "".join(f"{label:>17}" for _, label, _ in PAIRED_COLUMNS)
     lines = [title, header, "-" * len(header)]
     for method, row in paired.items():
-        cells = [
-            f"{row[key]['mean']:+.{digits}f} ± {row[key]['ci95']:.{digits}f}"
-            for key, digits in (("compactness", 3), ("pyramidality", 3), ("stability", 3), ("packed", 2),
-                                ("objective", 3))
-        ]
+        cells = [f"{row[key]['mean']:+.{digits}f} ± {row[key]['ci95']:.{digits}f}"
+                 for key, _, digits in PAIRED_COLUMNS]
         lines.append(f"{method:<22}" + "".join(f"{c:>17}" for c in cells))
     return "\n".join(lines)
