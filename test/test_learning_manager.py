@@ -182,7 +182,8 @@ def test_the_shipped_training_yaml_equals_the_defaults():
 
 
 def test_the_k_ablation_runs_the_bbox_order_for_k0_and_the_manager_otherwise(labelled, tiny_checkpoint, tmp_path):
-    from packing_planner.evaluation.ablations import format_ablation, run_ablation
+    from packing_planner.evaluation.ablations import ablation_summary, format_ablation, run_ablation
+    from packing_planner.evaluation.render import save_benchmark_png
 
     models, _, _ = labelled
     result = run_ablation("k", CONFIG, models, "all", cases=1, items=4, method="sp-hm", seed=0, out=tmp_path,
@@ -191,6 +192,11 @@ def test_the_k_ablation_runs_the_bbox_order_for_k0_and_the_manager_otherwise(lab
     assert [row["method"] for row in result["rows"]] == ["bbox+hm", "sp-hm", "sp-hm", "sp-hm"]
     assert all(row["packed"]["mean"] == 4 for row in result["rows"])  # boxes always fit
     assert "K=30" in format_ablation(result) and len(list(tmp_path.iterdir())) == 4  # a shard folder per setting
+    assert result["reference"] == "K=20" and list(result["paired"]) == ["K=0", "K=10", "K=30"]
+    assert all(diff["packed"] == {"mean": 0.0, "ci95": 0.0} for diff in result["paired"].values())
+    assert "paired difference from K=20" in format_ablation(result)
+    png = save_benchmark_png(tmp_path / "k.png", ablation_summary(result), "k", result["paired"], "K=20")
+    assert png.stat().st_size > 0
 
 
 def test_the_manager_keeps_its_working_resolution_at_other_box_resolutions():

@@ -150,7 +150,8 @@ def cmd_execute(args: argparse.Namespace) -> int:
 
 def _ablation(args: argparse.Namespace, config: PackingConfig, models, methods: list[str]) -> int:
     """`packing benchmark --ablation NAME`: one benchmark of the single method per setting."""
-    from packing_planner.evaluation.ablations import format_ablation, run_ablation
+    from packing_planner.evaluation.ablations import ablation_summary, format_ablation, run_ablation
+    from packing_planner.evaluation.render import save_benchmark_png
 
     if len(methods) != 1:
         raise ValueError(f"--ablation runs one method over its settings; got {len(methods)} ({', '.join(methods)})")
@@ -161,7 +162,11 @@ def _ablation(args: argparse.Namespace, config: PackingConfig, models, methods: 
     json_path = Path(args.json)
     json_path.parent.mkdir(parents=True, exist_ok=True)
     json_path.write_text(json.dumps(result, indent=2))
-    print(f"results written to {json_path.resolve()}")
+    png_path = Path(args.png) if args.png else json_path.with_suffix(".png")
+    title = (f"ablation {args.ablation} of {methods[0]}: {args.set} set, {args.cases} cases x {args.items} objects, "
+             f"seed {args.seed}")
+    save_benchmark_png(png_path, ablation_summary(result), title, result["paired"], result["reference"])
+    print(f"results written to {json_path.resolve()} and {png_path.resolve()}")
     return 0
 
 

@@ -8,8 +8,9 @@
   resolution (its pooling factor scales with the box, see learned_sequence),
   so it sees the same 50 x 50 planes.
 
-Each setting runs the same seeded test cases (so settings compare pairwise)
-through evaluation.benchmark with its own shard folder under `out`.
+Each setting runs the same seeded test cases through evaluation.benchmark with
+its own shard folder under `out`; every other setting is paired case by case
+with the ablation's reference (REFERENCES: the paper's defaults).
 """
 from __future__ import annotations
 
@@ -22,7 +23,7 @@ from packing_sim.config import BoxSpec
 from packing_sim.object_model import ObjectModel
 
 from packing_planner.evaluation.benchmark import run_benchmark
-from packing_planner.evaluation.statistics import METRICS
+from packing_planner.evaluation.statistics import METRICS, format_paired_table, paired_differences
 from packing_planner.policies.methods import method_parts
 from packing_planner.settings import OrientationConfig, PackingConfig
 
@@ -62,6 +63,7 @@ ABLATIONS: dict[str, list[Setting]] = {
     ],
     "resolution": [(f"{pixels} x {pixels}", _resolution(pixels)) for pixels in (100, 200, 400)],
 }
+REFERENCES = {"k": "K=20", "intervals": "roll/pitch pi/2, yaw pi/2", "resolution": "200 x 200"}
 
 
 def run_ablation(
@@ -76,7 +78,11 @@ def run_ablation(
     out: str | Path | None = None,
     **benchmark: Any,
 ) -> dict[str, Any]:
-    """One benchmark of `method` per setting of ablation `name`; JSON-ready rows in the settings' order."""
+    """One benchmark of `method` per setting of ablation `name`; JSON-ready rows in the settings' order.
+
+    `paired` holds each other setting's per-case difference from the reference setting
+    (statistics.paired_differences: mean and 95 % interval of C, P, S, objects, J).
+    """
     if name not in ABLATIONS:
         raise ValueError(f"unknown ablation {name!r}; use one of {', '.join(ABLATIONS)}")
     rows = []
@@ -86,7 +92,10 @@ def run_ablation(
         result = run_benchmark(variant, models, set_name, cases, items, [variant_method], seed, out=shard_folder,
                                **benchmark)
         rows.append({"setting": label, "method": variant_method, **result["methods"][variant_method]})
-    return {"ablation": name, "set": set_name, "cases": cases, "items": items, "seed": seed, "rows": rows}
+    by_setting = [{**case, "method": row["setting"]} for row in rows for case in row["cases"]]
+    paired = paired_differences(by_setting, [row["setting"] for row in rows], REFERENCES[name])
+    return {"ablation": name, "set": set_name, "cases": cases, "items": items, "seed": seed, "rows": rows,
+            "reference": REFERENCES[name], "paired": paired}
 
 
 def format_ablation(result: dict[str, Any]) -> str:
@@ -98,4 +107,11 @@ def format_ablation(result: dict[str, Any]) -> str:
         cells = [f"{row[key]['mean']:.{d}f} ± {row[key]['ci95']:.{d}f}" for key, d in zip(METRICS, (3, 3, 3, 2, 3))]
         lines.append(f"{row['setting']:<26}{row['method']:<14}" + "".join(f"{c:>16}" for c in cells[:4])
                      + f"{cells[4]:>18}")
+    if result.get("paired"):
+        lines += ["", format_paired_table(result["paired"], result["reference"])]
     return "\n".join(lines)
+
+
+def ablation_summary(result: dict[str, Any]) -> dict[str, dict[str, Any]]:
+    """The rows keyed by setting, in the shape render.save_benchmark_png plots."""
+    return {row["setting"]: row for row in result["rows"]}

@@ -67,10 +67,11 @@ def format_table(summary: dict[str, dict[str, Any]]) -> str:
 def format_paired_table(paired: dict[str, dict[str, dict[str, float]]], baseline: str) -> str:
     """Method - baseline on the same cases: C, P, S, objects packed and J (mean ± 95 %)."""
     title = f"paired difference from {baseline} (method - {baseline} per case, mean ± 95 %)"
-    header = f"{'method':<22}" + "".join(f"{label:>17}" for _, label, _ in PAIRED_COLUMNS)
+    width = max([22] + [len(method) + 2 for method in paired])
+    header = f"{'method':<{width}}" + "".join(f"{label:>17}" for _, label, _ in PAIRED_COLUMNS)
     lines = [title, header, "-" * len(header)]
     for method, row in paired.items():
         cells = [f"{row[key]['mean']:+.{digits}f} ± {row[key]['ci95']:.{digits}f}"
                  for key, _, digits in PAIRED_COLUMNS]
-        lines.append(f"{method:<22}" + "".join(f"{c:>17}" for c in cells))
+        lines.append(f"{method:<{width}}" + "".join(f"{c:>17}" for c in cells))
     return "\n".join(lines)
