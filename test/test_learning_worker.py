@@ -211,6 +211,15 @@ def test_the_rank_prior_is_the_teachers_pick_rate_by_hm_rank_and_the_worker_adds
         TrainWorkerConfig(target="stability", rank_prior=True)
 
 
+def test_the_worker_keeps_its_working_resolution_at_other_box_resolutions(tiny_checkpoint):
+    import dataclasses
+
+    from packing_planner.learning.learned_placement import load_worker
+
+    worker = dataclasses.replace(load_worker(tiny_checkpoint), factor=2, resolution=200)
+    assert [worker.factor_at(r) for r in (100, 200, 400)] == [1, 2, 4]  # 100 x 100 planes at each
+
+
 def test_a_worker_plans_with_the_object_geometry_it_was_trained_on(labelled, tmp_path, slab_with_taller_collision):
     import dataclasses
 
@@ -228,6 +237,7 @@ def test_a_worker_plans_with_the_object_geometry_it_was_trained_on(labelled, tmp
     checkpoint = out / CHECKPOINT_NAME
     assert load_worker(checkpoint).object_geometry == "collision"
     assert load_worker(out / WEIGHTS_NAME).object_geometry == "collision"
+    assert load_worker(out / WEIGHTS_NAME).resolution == CONFIG.box.resolution  # kept for other box resolutions
     _, pp = make_method("bbox-pp", CONFIG, placement_checkpoint=checkpoint)  # a visual config
     _, hm = make_method("bbox-hm", CONFIG)
     assert policy_geometry(pp, CONFIG) == "collision" and policy_geometry(hm, CONFIG) == "visual"

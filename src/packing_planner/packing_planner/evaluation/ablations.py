@@ -4,9 +4,9 @@
   top_k = 0 (the bounding-box order itself), 10, 20, 30;
 - `intervals`: the orientation search, roll/pitch and yaw at pi/2 or pi/4;
 - `resolution`: the box heightmap at 100, 200 and 400 pixels a side. The
-  networks are not retrained per resolution: the manager keeps its working
-  resolution (its pooling factor scales with the box, see learned_sequence),
-  so it sees the same 50 x 50 planes.
+  networks are not retrained per resolution: each keeps its working
+  resolution (its factor scales with the box: the manager sees the same
+  50 x 50 planes, the worker the same 100 x 100 ones).
 
 Each setting runs the same seeded test cases through evaluation.benchmark with
 its own shard folder under `out`; every other setting is paired case by case

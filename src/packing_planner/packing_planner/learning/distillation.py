@@ -186,7 +186,8 @@ def train_worker(
             if time.monotonic() - last_save > 60 * train.checkpoint_minutes or step == train.steps:
                 run.step, run.rows = step, rows
                 saved = {**run.state(), "train_config": asdict(train), "channels": CHANNELS, "rank_prior": prior,
-                         "object_geometry": config.heightmaps.object_geometry}
+                         "object_geometry": config.heightmaps.object_geometry,
+                         "box_resolution": config.box.resolution}
                 save_checkpoint(checkpoint, saved)
                 save_checkpoint(out / WEIGHTS_NAME, shippable_worker(saved))
                 last_save = time.monotonic()
@@ -198,7 +199,7 @@ def train_worker(
 
 def shippable_worker(saved: dict[str, Any]) -> dict[str, Any]:
     """A stage-1 checkpoint as it ships: float16 weights and what planning needs, no optimizer or generators."""
-    keep = ("train_config", "channels", "rank_prior", "object_geometry", "step", "log")
+    keep = ("train_config", "channels", "rank_prior", "object_geometry", "box_resolution", "step", "log")
     return {"model": half_precision(saved["model"]), **{key: saved[key] for key in keep if key in saved}}
 
 

@@ -9,7 +9,9 @@ distilled with one), or, for a worker trained on the
 own choice when none is). So illegal cells are never chosen (only
 legal candidates are scored) and z is Eq. 1 at full resolution. The object
 heightmaps are of the geometry it was trained on (visual meshes or collision
-shapes, kept in the checkpoint), whatever the config says. Inference runs
+shapes, kept in the checkpoint), whatever the config says, and the planes keep
+the working resolution it was trained at (its factor scaled with the box
+resolution: 100 x 100 planes at 100, 200 or 400 pixels a side). Inference runs
 in torch.inference_mode, with bf16 autocast and channels_last where the CPU has
 bf16 support, fp32 otherwise or when PACKING_FP32=1 (the tests).
 """
@@ -29,7 +31,7 @@ from packing_planner.geometry.landing import landing_height_map
 from packing_planner.geometry.object_heightmaps import OrientedHeightmaps
 from packing_planner.learning.placement_net import PlacementUNet, bf16_supported
 from packing_planner.learning.student_inputs import CHANNELS, orientation_planes
-from packing_planner.learning.training_io import read_checkpoint
+from packing_planner.learning.training_io import factor_at, read_checkpoint
 from packing_planner.policies.base import PlacementCandidates, PlacementChoice
 from packing_planner.policies.methods import CheckpointError
 from packing_planner.policies.placement import HeightmapMinimization
@@ -48,6 +50,11 @@ class LoadedWorker:
     target: str = "choice"  # "choice": the highest score wins; "stability": HM's first predicted stable
     rank_prior: tuple[float, ...] = ()  # added to the score of HM's k-th candidate (distillation's rank_prior)
     object_geometry: str = "visual"  # the object heightmaps it was trained on (and plans with)
+    resolution: int = 200  # box heightmap pixels a side it was trained at
+
+    def factor_at(self, resolution: int) -> int:
+        """The factor that gives the trained working resolution (planes' pixel size) at another box resolution."""
+        return factor_at(self.factor, self.resolution, resolution)
 
 
 def load_worker(path: Path) -> LoadedWorker:
@@ -75,7 +82,7 @@ def load_worker(path: Path) -> LoadedWorker:
     if geometry not in GEOMETRIES:
         raise CheckpointError(f"worker checkpoint {path} names object geometry {geometry!r}, not one of {GEOMETRIES}")
     return LoadedWorker(net, int(train["factor"]), int(train.get("candidates", 8)), bf16, Path(path),
-                        str(train.get("target", "choice")), prior, geometry)
+                        str(train.get("target", "choice")), prior, geometry, int(saved.get("box_resolution", 200)))
 
 
 def prior_logits(prior: Sequence[float], count: int) -> np.ndarray:
@@ -123,7 +130,7 @@ class LearnedPlacement(HeightmapMinimization):
 
     def score(self, box_heightmap: np.ndarray, choices: Sequence[PlacementChoice]) -> np.ndarray:
         """The U-Net's score of each candidate placement."""
-        factor = self.worker.factor
+        factor = self.worker.factor_at(self._box.resolution)
         orientations = list({id(c.heightmaps): c.heightmaps for c in choices}.values())
         slot = {id(o): i for i, o in enumerate(orientations)}
         planes = np.stack([

@@ -22,7 +22,7 @@ from packing_planner.learning.manager_data import slot_ranks
 from packing_planner.learning.manager_inputs import CHANNELS, FIT_CHANNELS, assemble, state_planes, view_planes
 from packing_planner.learning.manager_net import ManagerNet
 from packing_planner.learning.placement_net import bf16_supported
-from packing_planner.learning.training_io import read_checkpoint
+from packing_planner.learning.training_io import factor_at, read_checkpoint
 from packing_planner.policies.methods import SEQUENCES, CheckpointError
 from packing_planner.policies.state import PackingState, top_k_by_bbox
 from packing_planner.policies.sequence_teachers import CheckedSequence
@@ -42,7 +42,7 @@ class LoadedManager:
 
     def factor_at(self, resolution: int) -> int:
         """The pooling factor that gives the trained working resolution at another box resolution."""
-        return max(1, round(self.factor * resolution / self.resolution))
+        return factor_at(self.factor, self.resolution, resolution)
 
 
 def manager_net(width: int) -> ManagerNet:

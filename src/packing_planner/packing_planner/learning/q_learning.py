@@ -215,7 +215,7 @@ class _Learners:
     def policies(self, config: PackingConfig, epsilon: float, rng: np.random.Generator, bf16: bool) -> tuple:
         """(sequence, placement) of a rollout (epsilon > 0) or a validation episode (epsilon 0)."""
         worker = LoadedWorker(self.worker.net, self.factor, self.candidates, bf16, Path("(training)"), "q",
-                              object_geometry=config.heightmaps.object_geometry)
+                              object_geometry=config.heightmaps.object_geometry, resolution=config.box.resolution)
         placement = ExploringPlacement(config, worker, epsilon, rng)
         if self.manager is None:
             return BoundingBoxSequence(), placement
@@ -389,7 +389,7 @@ def _save(out: Path, train: TrainQConfig, learners: _Learners, rng: np.random.Ge
     save_checkpoint(out / "worker.pt", {"model": half_precision(learners.worker.net.state_dict()),
                                         "train_config": worker_config, "channels": WORKER_CHANNELS,
                                         "object_geometry": config.heightmaps.object_geometry,
-                                        "episode": episode, "log": rows})
+                                        "box_resolution": config.box.resolution, "episode": episode, "log": rows})
     if learners.manager is not None:
         settings = learners.manager_settings
         manager_config = {"width": learners.manager.net.stem[0].out_channels, "factor": settings.factor,

@@ -48,6 +48,11 @@ class TrainingRun:
                 "log": self.rows, "numpy_rng": self.rng.bit_generator.state, "torch_rng": torch.get_rng_state()}
 
 
+def factor_at(factor: int, trained_resolution: int, resolution: int) -> int:
+    """The downsampling factor that keeps a network's trained working resolution at another box resolution."""
+    return max(1, round(factor * resolution / trained_resolution))
+
+
 def gradient_step(optimizer: torch.optim.Optimizer, loss: torch.Tensor) -> float:
     """One optimizer step on `loss`; its value."""
     optimizer.zero_grad()
