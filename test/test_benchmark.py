@@ -73,6 +73,21 @@ def test_benchmark_cli_writes_json_and_plot(tiny_set, tmp_path, capsys):
     assert "stable-hm" in capsys.readouterr().out
 
 
+def test_ablation_cli_pairs_settings_with_the_reference_on_the_chosen_split(tiny_set, tmp_path, capsys):
+    out = tmp_path / "intervals.json"
+    assert main(["benchmark", "--objects", str(tiny_set), "--set", "all", "--cases", "1", "--items", "3",
+                 "--methods", "bbox-hm", "--ablation", "intervals", "--split", "train", "--json", str(out),
+                 "--workers", "1"]) == 0
+    data = json.loads(out.read_text())
+    assert data["split"] == "train" and data["reference"] == "roll/pitch pi/2, yaw pi/2"
+    assert list(data["paired"]) == [row["setting"] for row in data["rows"][1:]]
+    assert out.with_suffix(".png").stat().st_size > 10_000
+    assert "paired difference from roll/pitch pi/2, yaw pi/2" in capsys.readouterr().out
+    assert main(["benchmark", "--objects", str(tiny_set), "--methods", "bbox-hm", "--ablation", "k",
+                 "--baseline", "bbox-hm"]) == 2
+    assert "--baseline does not apply to --ablation" in capsys.readouterr().err
+
+
 def test_benchmark_rejects_unknown_methods_before_working(tiny_set, capsys):
     assert main(["benchmark", "--objects", str(tiny_set), "--methods", "random,bbox-sp"]) == 2
     assert "unknown method 'bbox-sp'" in capsys.readouterr().err

@@ -157,7 +157,8 @@ def _ablation(args: argparse.Namespace, config: PackingConfig, models, methods: 
         raise ValueError(f"--ablation runs one method over its settings; got {len(methods)} ({', '.join(methods)})")
     result = run_ablation(args.ablation, config, models, args.set, args.cases, args.items, methods[0], args.seed,
                           out=args.out, workers=args.workers, worker_checkpoint=args.worker_checkpoint,
-                          manager_checkpoint=args.manager_checkpoint)
+                          manager_checkpoint=args.manager_checkpoint, backend=args.backend,
+                          ray_address=args.ray_address, split=args.split)
     print(format_ablation(result))
     json_path = Path(args.json)
     json_path.parent.mkdir(parents=True, exist_ok=True)
@@ -178,6 +179,9 @@ def cmd_benchmark(args: argparse.Namespace) -> int:
     config = _config(args)
     methods = [m.strip() for m in args.methods.split(",") if m.strip()]
     check_methods(methods, args.baseline)
+    if args.ablation and args.baseline:
+        raise ValueError("--baseline does not apply to --ablation: every setting is paired with the ablation's "
+                         "reference setting (K=20, pi/2 and pi/2, 200 x 200)")
     _pool, models = _load(config, args)
     if args.ablation:
         return _ablation(args, config, models, methods)

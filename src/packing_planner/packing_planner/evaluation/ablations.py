@@ -94,14 +94,16 @@ def run_ablation(
         rows.append({"setting": label, "method": variant_method, **result["methods"][variant_method]})
     by_setting = [{**case, "method": row["setting"]} for row in rows for case in row["cases"]]
     paired = paired_differences(by_setting, [row["setting"] for row in rows], REFERENCES[name])
-    return {"ablation": name, "set": set_name, "cases": cases, "items": items, "seed": seed, "rows": rows,
-            "reference": REFERENCES[name], "paired": paired}
+    return {"ablation": name, "set": set_name, "cases": cases, "items": items, "seed": seed,
+            "split": benchmark.get("split", "test"), "rows": rows, "reference": REFERENCES[name], "paired": paired}
 
 
 def format_ablation(result: dict[str, Any]) -> str:
     """The ablation as the paper prints it: one line per setting, C, P, S, objects, latency (mean ± 95 %)."""
     header = f"{'setting':<26}{'method':<14}{'C':>16}{'P':>16}{'S':>16}{'# obj':>16}{'lat. (s)':>18}"
-    lines = [f"ablation {result['ablation']}: {result['set']} set, {result['cases']} cases x {result['items']} objects",
+    split = "" if result.get("split", "test") == "test" else f" ({result['split']} cases)"
+    lines = [f"ablation {result['ablation']}: {result['set']} set{split}, {result['cases']} cases x {result['items']} "
+             "objects",
              header, "-" * len(header)]
     for row in result["rows"]:
         cells = [f"{row[key]['mean']:.{d}f} ± {row[key]['ci95']:.{d}f}" for key, d in zip(METRICS, (3, 3, 3, 2, 3))]
