@@ -8,6 +8,7 @@ import matplotlib
 
 matplotlib.use("Agg")
 import matplotlib.pyplot as plt  # noqa: E402
+from matplotlib.ticker import MaxNLocator  # noqa: E402
 import numpy as np  # noqa: E402
 
 from packing_sim.config import BoxSpec  # noqa: E402
@@ -104,6 +105,7 @@ def _paired_row(axes: Any, paired: Mapping[str, Mapping[str, Mapping[str, float]
             ax.errorbar(paired[name][key]["mean"], row, xerr=paired[name][key]["ci95"], fmt="o", color=colour,
                         capsize=3)
         ax.axvline(0.0, color="grey", linewidth=1)
+        ax.xaxis.set_major_locator(MaxNLocator(4))  # readable tick labels on a narrow panel
         ax.set_yticks(range(len(names)), names if ax is axes[0] else [])
         ax.set_ylim(len(names) - 0.5, -0.5)
         ax.set_title(f"{label} (paired)")
