@@ -148,10 +148,21 @@ def cmd_execute(args: argparse.Namespace) -> int:
     return 0
 
 
+def _write_benchmark(args: argparse.Namespace, result: dict, summary: dict, title: str, baseline: str | None) -> None:
+    """The benchmark's (or ablation's) JSON at --json and its plot at --png (default: beside the JSON)."""
+    from packing_planner.evaluation.render import save_benchmark_png
+
+    json_path = Path(args.json)
+    json_path.parent.mkdir(parents=True, exist_ok=True)
+    json_path.write_text(json.dumps(result, indent=2))
+    png_path = Path(args.png) if args.png else json_path.with_suffix(".png")
+    save_benchmark_png(png_path, summary, title, result.get("paired"), baseline)
+    print(f"results written to {json_path.resolve()} and {png_path.resolve()}")
+
+
 def _ablation(args: argparse.Namespace, config: PackingConfig, models, methods: list[str]) -> int:
     """`packing benchmark --ablation NAME`: one benchmark of the single method per setting."""
     from packing_planner.evaluation.ablations import ablation_summary, format_ablation, run_ablation
-    from packing_planner.evaluation.render import save_benchmark_png
 
     if len(methods) != 1:
         raise ValueError(f"--ablation runs one method over its settings; got {len(methods)} ({', '.join(methods)})")
@@ -160,20 +171,15 @@ def _ablation(args: argparse.Namespace, config: PackingConfig, models, methods: 
                           manager_checkpoint=args.manager_checkpoint, backend=args.backend,
                           ray_address=args.ray_address, split=args.split)
     print(format_ablation(result))
-    json_path = Path(args.json)
-    json_path.parent.mkdir(parents=True, exist_ok=True)
-    json_path.write_text(json.dumps(result, indent=2))
-    png_path = Path(args.png) if args.png else json_path.with_suffix(".png")
     title = (f"ablation {args.ablation} of {methods[0]}: {args.set} set, {args.cases} cases x {args.items} objects, "
              f"seed {args.seed}")
-    save_benchmark_png(png_path, ablation_summary(result), title, result["paired"], result["reference"])
-    print(f"results written to {json_path.resolve()} and {png_path.resolve()}")
+    _write_benchmark(args, result, ablation_summary(result), title, result["reference"])
     return 0
 
 
 def cmd_benchmark(args: argparse.Namespace) -> int:
+    from packing_planner.evaluation.ablations import REFERENCES
     from packing_planner.evaluation.benchmark import check_methods, run_benchmark
-    from packing_planner.evaluation.render import save_benchmark_png
     from packing_planner.evaluation.statistics import format_paired_table, format_table
 
     config = _config(args)
@@ -181,7 +187,7 @@ def cmd_benchmark(args: argparse.Namespace) -> int:
     check_methods(methods, args.baseline)
     if args.ablation and args.baseline:
         raise ValueError("--baseline does not apply to --ablation: every setting is paired with the ablation's "
-                         "reference setting (K=20, pi/2 and pi/2, 200 x 200)")
+                         f"reference setting ({'; '.join(REFERENCES.values())})")
     _pool, models = _load(config, args)
     if args.ablation:
         return _ablation(args, config, models, methods)
@@ -195,13 +201,8 @@ def cmd_benchmark(args: argparse.Namespace) -> int:
     if args.baseline:
         print()
         print(format_paired_table(result["paired"], args.baseline))
-    json_path = Path(args.json)
-    json_path.parent.mkdir(parents=True, exist_ok=True)
-    json_path.write_text(json.dumps(result, indent=2))
-    png_path = Path(args.png) if args.png else json_path.with_suffix(".png")
     title = f"{args.set} set, {args.cases} cases x {args.items} objects, seed {args.seed}"
-    save_benchmark_png(png_path, result["methods"], title, result.get("paired"), args.baseline)
-    print(f"results written to {json_path.resolve()} and {png_path.resolve()}")
+    _write_benchmark(args, result, result["methods"], title, args.baseline)
     return 0
 
 
