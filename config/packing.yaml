@@ -34,6 +34,7 @@ pool:
   decomposition_resolution: 50000
   convex_enough: 0.92
   excluded: []
+  included: []             # model names: when given, the pool is these alone (config/held_out_pool.yaml)
 orientations:
   roll_pitch_interval: 1.5707963267948966  # pi/2 (pi/4 supported)
   yaw_interval: 1.5707963267948966
@@ -74,3 +75,4 @@ limits:  # what one request may ask for; larger requests are refused with a mess
   max_mesh_faces: 1000000
   max_image_pixels: 1000000
 top_k: 20
+top_k_irregular: 0   # > 0: K while most remaining objects are hard-shaped (config/top_k_irregular.yaml); 0: top_k always

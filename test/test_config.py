@@ -20,6 +20,7 @@ def test_defaults_are_the_papers():
     assert (config.objective.alpha, config.objective.beta, config.objective.gamma) == (0.75, 0.25, 0.25)
     assert config.sim.position_tolerance == 0.02 and config.sim.angle_tolerance == pytest.approx(math.pi / 6)
     assert config.top_k == 20 and config.cases.items == 50
+    assert config.top_k_irregular == 0  # K stays top_k throughout (config/top_k_irregular.yaml widens it)
 
 
 def test_override_one_field_keeps_the_rest():
@@ -38,6 +39,7 @@ def test_override_one_field_keeps_the_rest():
         ({"box": {"height": -1.0}}, "positive"),
         ({"box": 3}, "must be a mapping"),
         ({"top_k": 0}, "at least 1"),
+        ({"top_k_irregular": -1}, r"0 \(off\)"),
     ],
 )
 def test_bad_values_name_the_problem(values, message):

@@ -308,6 +308,15 @@ def test_random_urdfs_are_the_first_that_pass_the_filters():
     assert [m.name for m in pool.models] == expected
 
 
+def test_included_keeps_those_models_alone_and_names_a_typo():
+    pool_config = PoolConfig(sources=("pybullet",), included=("pybullet/duck", "pybullet/random_urdfs/003"))
+    pool = load_pool(CONFIG.replace(pool=pool_config))
+    assert [m.name for m in pool.models] == ["pybullet/duck", "pybullet/random_urdfs/003"]
+    typo = PoolConfig(sources=("pybullet",), included=("pybullet/duk",))
+    with pytest.raises(ObjectSourceError, match="pool.included.*pybullet/duck"):
+        load_pool(CONFIG.replace(pool=typo))
+
+
 def test_held_out_blobs_skip_the_first_random_urdfs_and_leave_out_the_toys():
     pool_config = PoolConfig(sources=("random_urdfs",), pybullet_random_urdfs=2, random_urdfs_skip=5)
     pool = load_pool(CONFIG.replace(pool=pool_config))

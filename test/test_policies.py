@@ -31,7 +31,7 @@ from packing_planner.policies.placement import (
 )
 from packing_planner.policies.placement_search import hm_candidates, local_landing_height, refine_coarse
 from packing_planner.policies.sequence import BoundingBoxSequence, VolumeSequence
-from packing_planner.policies.state import top_k_by_bbox
+from packing_planner.policies.state import candidate_count, top_k_by_bbox
 import math
 
 from packing_planner.policies.static_stability import is_statically_stable, tipping_angle
@@ -523,6 +523,25 @@ def test_top_k_by_bounding_box_breaks_ties_by_instance_id(tiny_instances):
     assert [c.instance.instance_id for c in state.candidates] == [1, 2]
     with pytest.raises(ValueError, match="no view cache"):
         state.candidates[0].views
+
+
+def test_the_candidate_count_widens_while_most_remaining_objects_are_hard(tiny_instances):
+    import dataclasses
+
+    from packing_sim.object_model import ObjectInstance
+
+    def hard(instance: ObjectInstance) -> ObjectInstance:
+        return ObjectInstance(instance.instance_id, dataclasses.replace(instance.model, difficulty="hard"), 1.0)
+
+    cube, bowl, brick = tiny_instances
+    assert candidate_count(tiny_instances, 1, 2) == 1  # all easy
+    assert candidate_count([hard(cube), bowl, brick], 1, 2) == 1  # one of three hard
+    assert candidate_count([hard(cube), hard(bowl), brick], 1, 2) == 2  # most are hard
+    assert candidate_count([hard(cube), bowl], 1, 2) == 1  # half is not most
+    assert candidate_count([hard(cube), hard(bowl)], 1, 0) == 1  # 0: off
+    assert candidate_count([hard(cube)], None, 2) is None  # every object
+    state = PackingState(empty_box(), [hard(cube), hard(bowl), brick], 0.0, top_k=1, top_k_irregular=2)
+    assert [c.instance.instance_id for c in state.candidates] == [1, 2]
 
 
 # --- factories and checkpoints ---------------------------------------------------------------------

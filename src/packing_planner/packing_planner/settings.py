@@ -82,10 +82,13 @@ class PackingConfig(SceneConfig):
     heightmaps: HeightmapConfig = field(default_factory=HeightmapConfig)
     heuristics: HeuristicConfig = field(default_factory=HeuristicConfig)
     top_k: int = 20  # the manager scores at most this many candidates (largest bbox volume)
+    top_k_irregular: int = 0  # > 0: this many while most remaining objects are hard-shaped (0: top_k always)
 
     def __post_init__(self) -> None:
         if self.top_k < 1:
             raise ConfigError(f"top_k={self.top_k} must be at least 1 (the candidates the manager chooses from)")
+        if self.top_k_irregular < 0:
+            raise ConfigError(f"top_k_irregular={self.top_k_irregular} must be 0 (off) or a candidate count")
 
 
 def config_from_dict(values: Mapping[str, Any]) -> PackingConfig:

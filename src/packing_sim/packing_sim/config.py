@@ -97,6 +97,7 @@ class PoolConfig:
     decomposition_resolution: int = 50000
     convex_enough: float = 0.92  # above this convexity the hull alone is the collision shape
     excluded: tuple[str, ...] = field(default_factory=tuple)
+    included: tuple[str, ...] = field(default_factory=tuple)  # when given, the pool is these models alone
 
 
 class ConfigError(ValueError):

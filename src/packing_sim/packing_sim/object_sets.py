@@ -114,8 +114,8 @@ def load_pool(
     `config.pool.sources` ("ycb", "pybullet", or "random_urdfs": the pybullet
     blobs without the toys), with the first `pool.pybullet_random_urdfs`
     random_urdfs (numeric order, after the first `pool.random_urdfs_skip`)
-    that pass the filters. Models listed in `pool.excluded` or whose largest side is under
-    `pool.min_largest_side` are left out; unusable meshes are recorded in
+    that pass the filters; `pool.included`, when given, keeps those models alone. Models
+    listed in `pool.excluded` or whose largest side is under `pool.min_largest_side` are left out; unusable meshes are recorded in
     `errors`. `names` restricts the pool to these model names (KeyError for a
     name no source provides). Cached analyses are loaded in this process; the
     others run in `workers` processes started by a fork server, so a script
@@ -126,12 +126,17 @@ def load_pool(
         candidates = user_sources(objects_dir, mesh_scale)
     else:
         candidates = _configured_sources(pool)
+    if pool.included:
+        try:
+            candidates = _named(candidates, pool.included)
+        except KeyError as err:
+            raise ObjectSourceError(f"pool.included: {err.args[0]}") from None
     excluded = set(pool.excluded)
     candidates = [source for source in candidates if source.name not in excluded]
     if names is not None:
         candidates = _named(candidates, names)
     cache = cache_dir()
-    if names is not None or objects_dir is not None:
+    if names is not None or objects_dir is not None or pool.included:
         ordered = candidates
         results = dict(_analyse_all(ordered, config, workers, progress, cache))
     else:

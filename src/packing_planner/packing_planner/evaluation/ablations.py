@@ -1,7 +1,7 @@
 """The paper's ablations (its Tables I-III): one benchmark per setting, side by side.
 
 - `k`: how many candidates (largest bounding boxes) the manager chooses from,
-  top_k = 0 (the bounding-box order itself), 10, 20, 30;
+  top_k = 0 (the bounding-box order itself), 10, 20, 30, each fixed (top_k_irregular 0);
 - `intervals`: the orientation search, roll/pitch and yaw at pi/2 or pi/4;
 - `resolution`: the box heightmap at 100, 200 and 400 pixels a side. The
   networks are not retrained per resolution: each keeps its working
@@ -34,7 +34,7 @@ def _top_k(k: int) -> Callable[[PackingConfig, str], tuple[PackingConfig, str]]:
     def apply(config: PackingConfig, method: str) -> tuple[PackingConfig, str]:
         if k == 0:  # no choice: the bounding-box order with the method's placement
             return config, f"bbox+{method_parts(method)[1]}"
-        return replace(config, top_k=k), method
+        return replace(config, top_k=k, top_k_irregular=0), method
 
     return apply
 

@@ -203,7 +203,7 @@ def run_episode(
     box = config.box
     box_heightmap = validate_heightmap(simulator.scan_heightmap(), box.shape, box.height)
     state = PackingState(box_heightmap, tuple(case), 0.0, (), config.top_k, ObjectViewCache(box.pixel_size),
-                         heightmaps=getattr(placer, "heightmaps", None))
+                         heightmaps=getattr(placer, "heightmaps", None), top_k_irregular=config.top_k_irregular)
     try:
         while state.remaining:
             if deadline is not None and time.monotonic() > deadline:

@@ -1,7 +1,8 @@
 """What a sequence policy sees: the box, the remaining objects and the top-K candidates with their views.
 
-The top K (config.top_k) are the remaining objects with the largest
-bounding-box volume, ties by instance id. Their six principal views
+The top K (config.top_k; config.top_k_irregular while most remaining objects
+are irregular) are the remaining objects with the largest bounding-box
+volume, ties by instance id. Their six principal views
 (packing_sim.object_views) are computed on first use and kept for the episode,
 so a heuristic that never reads them pays nothing.
 """
@@ -24,6 +25,18 @@ def top_k_by_bbox(objects: Iterable[ObjectInstance], k: int | None) -> list[Obje
     """The k objects with the largest bounding-box volume (ties by instance id); k None: all, in that order."""
     ranked = sorted(objects, key=lambda obj: (-obj.bbox_volume, obj.instance_id))
     return ranked if k is None else ranked[:k]
+
+
+def candidate_count(remaining: Sequence[ObjectInstance], top_k: int | None, top_k_irregular: int = 0) -> int | None:
+    """K for a state: top_k_irregular (when > 0) while most remaining objects are hard-shaped, else top_k.
+
+    Hard is the pool's easy/hard rule (packing_sim.object_sets): objects that
+    fill their bounding box or hull poorly, or are thin. None: every object.
+    """
+    if top_k is None or top_k_irregular <= 0:
+        return top_k
+    hard = sum(obj.model.difficulty == "hard" for obj in remaining)
+    return top_k_irregular if 2 * hard > len(remaining) else top_k
 
 
 class ObjectViewCache:
@@ -68,8 +81,10 @@ class PackingState:
     views: ObjectViewCache | None = field(default=None, repr=False)
     # the episode's per-orientation heightmaps of its objects, by instance id (None: policies compute their own)
     heightmaps: Mapping[int, Sequence[OrientedHeightmaps]] | None = field(default=None, repr=False)
+    top_k_irregular: int = 0  # candidates instead of top_k while most remaining objects are hard-shaped; 0: top_k
 
     @cached_property
     def candidates(self) -> tuple[Candidate, ...]:
-        """The top_k remaining objects by bounding-box volume (ties by instance id), with their views."""
-        return tuple(Candidate(obj, self.views) for obj in top_k_by_bbox(self.remaining, self.top_k))
+        """The top-K remaining objects by bounding-box volume (ties by instance id), with their views."""
+        k = candidate_count(self.remaining, self.top_k, self.top_k_irregular)
+        return tuple(Candidate(obj, self.views) for obj in top_k_by_bbox(self.remaining, k))

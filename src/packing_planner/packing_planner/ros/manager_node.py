@@ -25,7 +25,7 @@ Topics
 All names are relative: `-r __ns:=/robot2` moves the whole suite.
 Parameters
   config_file and the fields of the config sections it reads (box, orientations, objective,
-  heightmaps, heuristics, top_k, limits; see packing_sim.ros_config); sequence_policy
+  heightmaps, heuristics, top_k, top_k_irregular, limits; see packing_sim.ros_config); sequence_policy
   (select_object's: bbox | volume | random | bestfit, or the learned sp); method (used when a request
   names none); call_timeout (s, per placement or physics call); reset_timeout (s, scene reset:
   preprocesses meshes on a cold cache); manager_checkpoint (the checkpoint of a learned
@@ -83,7 +83,7 @@ from packing_planner.policies.methods import (
     method_parts,
     node_sequences,
 )
-from packing_planner.policies.state import ObjectViewCache, PackingState, top_k_by_bbox
+from packing_planner.policies.state import ObjectViewCache, PackingState, candidate_count, top_k_by_bbox
 from packing_planner.ros.remote import (
     Cancellation,
     RemoteCallError,
@@ -99,7 +99,7 @@ BOX_FRAME = "box"
 
 EXECUTOR_THREADS = 6  # one plan at a time, the service responses it waits for, action bookkeeping
 # what it reads: the episode loop, its metrics and the sequence policies (sim_node owns physics and objects)
-MANAGER_SECTIONS = ("box", "orientations", "objective", "heightmaps", "heuristics", "top_k", "limits")
+MANAGER_SECTIONS = ("box", "orientations", "objective", "heightmaps", "heuristics", "top_k", "top_k_irregular", "limits")
 RELEASE_TIMEOUT = 2.0  # s for sim_node to answer a release (a hold lapses by itself anyway)
 MIN_HOLD_S = 60.0  # a plan's hold on the scene lapses after this long (or 3 call_timeouts) without a call
 LATCHED_QOS = QoSProfile(depth=1, durability=DurabilityPolicy.TRANSIENT_LOCAL, reliability=ReliabilityPolicy.RELIABLE)
@@ -147,8 +147,8 @@ def select_object(
     config: PackingConfig,
 ) -> tuple[ObjectInstance, float]:
     """The policy's first choice among the episode's top-K candidates, and its score (m^3; 0 if it has none)."""
-    largest = top_k_by_bbox(candidates, config.top_k)
-    state = PackingState(box_heightmap, tuple(largest), 0.0, (), config.top_k, ObjectViewCache(config.box.pixel_size))
+    largest = top_k_by_bbox(candidates, candidate_count(candidates, config.top_k, config.top_k_irregular))
+    state = PackingState(box_heightmap, tuple(largest), 0.0, (), len(largest), ObjectViewCache(config.box.pixel_size))
     chosen = policy.rank(state)[0]
     score = SEQUENCE_SCORES.get(policy_name)
     return chosen, float(score(chosen)) if score else 0.0
