@@ -99,7 +99,8 @@ BOX_FRAME = "box"
 
 EXECUTOR_THREADS = 6  # one plan at a time, the service responses it waits for, action bookkeeping
 # what it reads: the episode loop, its metrics and the sequence policies (sim_node owns physics and objects)
-MANAGER_SECTIONS = ("box", "orientations", "objective", "heightmaps", "heuristics", "top_k", "top_k_irregular", "limits")
+MANAGER_SECTIONS = ("box", "orientations", "objective", "heightmaps", "heuristics", "top_k", "top_k_irregular",
+                    "limits")
 RELEASE_TIMEOUT = 2.0  # s for sim_node to answer a release (a hold lapses by itself anyway)
 MIN_HOLD_S = 60.0  # a plan's hold on the scene lapses after this long (or 3 call_timeouts) without a call
 LATCHED_QOS = QoSProfile(depth=1, durability=DurabilityPolicy.TRANSIENT_LOCAL, reliability=ReliabilityPolicy.RELIABLE)
