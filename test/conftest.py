@@ -41,6 +41,15 @@ def tiny_instances():
     return [ObjectInstance(0, cube, 1.0), ObjectInstance(1, bowl, 1.0), ObjectInstance(2, brick, 1.0)]
 
 
+def as_hard(instance):
+    """The same instance, its model marked hard-shaped (the pool's easy/hard rule)."""
+    import dataclasses
+
+    from packing_sim.object_model import ObjectInstance
+
+    return ObjectInstance(instance.instance_id, dataclasses.replace(instance.model, difficulty="hard"), instance.scale)
+
+
 @pytest.fixture
 def make_model(tmp_path):
     """Factory: an easy ObjectModel whose mesh and collision OBJ are `mesh` (or its convex `parts`)."""

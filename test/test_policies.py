@@ -526,12 +526,7 @@ def test_top_k_by_bounding_box_breaks_ties_by_instance_id(tiny_instances):
 
 
 def test_the_candidate_count_widens_while_most_remaining_objects_are_hard(tiny_instances):
-    import dataclasses
-
-    from packing_sim.object_model import ObjectInstance
-
-    def hard(instance: ObjectInstance) -> ObjectInstance:
-        return ObjectInstance(instance.instance_id, dataclasses.replace(instance.model, difficulty="hard"), 1.0)
+    from conftest import as_hard as hard
 
     cube, bowl, brick = tiny_instances
     assert candidate_count(tiny_instances, 1, 2) == 1  # all easy

@@ -165,18 +165,17 @@ def test_the_worker_reads_its_checkpoint_once_at_start(monkeypatch, tmp_path):
 
 
 def test_select_object_chooses_among_the_episodes_top_k(tiny_instances):
-    import dataclasses
+    from conftest import as_hard
 
     from packing_planner.policies.sequence import VolumeSequence
     from packing_planner.ros.manager_node import select_object
-    from packing_sim.object_model import ObjectInstance
 
     empty = np.zeros(BOX_SHAPE, np.float32)
     for top_k, expected in ((1, 1), (2, 2), (3, 2)):  # bbox: bowl > brick > cube; volume: brick > bowl > cube
         config = PackingConfig().replace(top_k=top_k)
         chosen, score = select_object(VolumeSequence(), "volume", empty, tiny_instances, config)
         assert chosen.instance_id == expected and score == pytest.approx(chosen.volume)
-    hard = [ObjectInstance(o.instance_id, dataclasses.replace(o.model, difficulty="hard"), 1.0) for o in tiny_instances]
+    hard = [as_hard(o) for o in tiny_instances]
     for top_k_irregular, expected in ((0, 1), (2, 2)):  # widened to the top 2 while most objects are hard
         config = PackingConfig().replace(top_k=1, top_k_irregular=top_k_irregular)
         assert select_object(VolumeSequence(), "volume", empty, hard, config)[0].instance_id == expected

@@ -114,8 +114,9 @@ def load_pool(
     `config.pool.sources` ("ycb", "pybullet", or "random_urdfs": the pybullet
     blobs without the toys), with the first `pool.pybullet_random_urdfs`
     random_urdfs (numeric order, after the first `pool.random_urdfs_skip`)
-    that pass the filters; `pool.included`, when given, keeps those models alone. Models
-    listed in `pool.excluded` or whose largest side is under `pool.min_largest_side` are left out; unusable meshes are recorded in
+    that pass the filters; `pool.included`, when given, keeps those models
+    alone. Models listed in `pool.excluded` or whose largest side is under
+    `pool.min_largest_side` are left out; unusable meshes are recorded in
     `errors`. `names` restricts the pool to these model names (KeyError for a
     name no source provides). Cached analyses are loaded in this process; the
     others run in `workers` processes started by a fork server, so a script
