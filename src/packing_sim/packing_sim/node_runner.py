@@ -51,9 +51,9 @@ def run_node(
     rclpy's own signal handlers are off: on a signal the node's running work is
     cancelled first (`node.cancel_work(reason)` where the node has it) and
     answered while the executor still spins, for up to DRAIN_S (service
-    callbacks in flight), then the executor, the node and rclpy shut down in
-    that order. The process then leaves with os._exit, skipping the
-    interpreter's finalization: a hang there (DDS threads at teardown) is out
+    callbacks in flight), then the executor shuts down (the node and rclpy
+    too when the stop was not a signal). The process then leaves with
+    os._exit, skipping the interpreter's finalization: a hang there (DDS threads at teardown) is out
     of reach of any Python watchdog, and a node was SIGKILLed in CI so.
     """
     code = 0
@@ -106,9 +106,14 @@ def _spin_until_stopped(
             print(f"{name}: a callback was still running at shutdown; exiting without waiting for it",
                   file=sys.stderr, flush=True)
             os._exit(0)
-        if node is not None:
-            node.destroy_node()
-        rclpy.try_shutdown()
+        if stop.signal is None:
+            # a stop by signal skips this teardown: the answers are out and the process leaves with
+            # os._exit, taking its entities along. Destroying a service can block in native code
+            # with the GIL held (FastDDS waiting on an unacknowledged answer: seen in CI, a restarted
+            # worker_node held 2.9 s in destroy_service until the faulthandler watchdog killed it)
+            if node is not None:
+                node.destroy_node()
+            rclpy.try_shutdown()
 
 
 def _exit_watchdog(name: str) -> threading.Timer:
