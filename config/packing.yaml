@@ -75,4 +75,4 @@ limits:  # what one request may ask for; larger requests are refused with a mess
   max_mesh_faces: 1000000
   max_image_pixels: 1000000
 top_k: 20
-top_k_irregular: 0   # > 0: K while most remaining objects are hard-shaped (config/top_k_irregular.yaml); 0: top_k always
+top_k_irregular: 30  # K while most remaining objects are hard-shaped; 0: top_k always (config/fixed_k.yaml)

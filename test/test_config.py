@@ -20,7 +20,7 @@ def test_defaults_are_the_papers():
     assert (config.objective.alpha, config.objective.beta, config.objective.gamma) == (0.75, 0.25, 0.25)
     assert config.sim.position_tolerance == 0.02 and config.sim.angle_tolerance == pytest.approx(math.pi / 6)
     assert config.top_k == 20 and config.cases.items == 50
-    assert config.top_k_irregular == 0  # K stays top_k throughout (config/top_k_irregular.yaml widens it)
+    assert config.top_k_irregular == 30  # K widens while most objects are hard-shaped (config/fixed_k.yaml: 0)
 
 
 def test_override_one_field_keeps_the_rest():

@@ -82,7 +82,7 @@ class PackingConfig(SceneConfig):
     heightmaps: HeightmapConfig = field(default_factory=HeightmapConfig)
     heuristics: HeuristicConfig = field(default_factory=HeuristicConfig)
     top_k: int = 20  # the manager scores at most this many candidates (largest bbox volume)
-    top_k_irregular: int = 0  # > 0: this many while most remaining objects are hard-shaped (0: top_k always)
+    top_k_irregular: int = 30  # this many while most remaining objects are hard-shaped (0: top_k always)
 
     def __post_init__(self) -> None:
         if self.top_k < 1:
