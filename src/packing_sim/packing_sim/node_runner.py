@@ -53,8 +53,9 @@ def run_node(
     answered while the executor still spins, for up to DRAIN_S (service
     callbacks in flight), then the executor shuts down (the node and rclpy
     too when the stop was not a signal). The process then leaves with
-    os._exit, skipping the interpreter's finalization: a hang there (DDS threads at teardown) is out
-    of reach of any Python watchdog, and a node was SIGKILLed in CI so.
+    os._exit, skipping the interpreter's finalization: a hang there (DDS
+    threads at teardown) is out of reach of any Python watchdog, and a node
+    was SIGKILLed in CI so.
     """
     code = 0
     try:
@@ -117,8 +118,8 @@ def _spin_until_stopped(
 
 
 def _exit_watchdog(name: str) -> threading.Timer:
-    """Leaves the process (code 0) if the stop has not finished within STOP_LIMIT_S: rclpy's
-    shutdown can hang (seen once in CI: a worker_node idle at teardown, SIGKILLed after 10 s)."""
+    """Leaves the process (code 0) if the stop has not finished within STOP_LIMIT_S: the drain and
+    the executor's shutdown are bounded, but rclpy calls can hang in native code (seen in CI)."""
 
     def leave() -> None:
         print(f"{name}: shutdown did not finish within {STOP_LIMIT_S:g} s; exiting", file=sys.stderr, flush=True)
