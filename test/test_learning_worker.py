@@ -1,10 +1,14 @@
 """The learned worker's stage 1: input planes, symmetries, and a tiny distillation run that learns and resumes."""
+import csv
+import itertools
+
 import numpy as np
 import pytest
 from conftest import box_models
 
 torch = pytest.importorskip("torch")
 
+from packing_planner.learning import distillation  # noqa: E402
 from packing_planner.learning.distillation import (  # noqa: E402
     CHECKPOINT_NAME,
     WEIGHTS_NAME,
@@ -253,3 +257,22 @@ def test_a_worker_plans_with_the_object_geometry_it_was_trained_on(labelled, tmp
     torch.save(saved, tmp_path / "odd.pt")
     with pytest.raises(CheckpointError, match="odd.pt names object geometry 'convex'"):
         load_worker(tmp_path / "odd.pt")
+
+
+def test_a_stopped_run_keeps_its_log_and_curve_up_to_the_last_checkpoint(labelled, tmp_path, monkeypatch):
+    models, labels = labelled
+    calls, real_step = itertools.count(), distillation.gradient_step
+
+    def stop_during_step_seven(optimizer, loss):
+        if next(calls) == 6:
+            raise KeyboardInterrupt
+        return real_step(optimizer, loss)
+
+    monkeypatch.setattr(distillation, "gradient_step", stop_during_step_seven)
+    train = TrainWorkerConfig(out=str(tmp_path), labels=str(labels), width=4, steps=12, batch_states=4, log_every=3,
+                              validation_cases=1, checkpoint_minutes=0.0)
+    with pytest.raises(KeyboardInterrupt):
+        train_worker(train, CONFIG, models, progress=False)
+    with open(tmp_path / "log.csv") as stream:
+        assert [int(row["step"]) for row in csv.DictReader(stream)] == [3, 6]
+    assert (tmp_path / "curve.png").stat().st_size > 0

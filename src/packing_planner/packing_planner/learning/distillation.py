@@ -39,9 +39,8 @@ from packing_planner.learning.training_io import (
     TrainingRun,
     gradient_step,
     half_precision,
-    plot_curve,
     save_checkpoint,
-    write_log,
+    write_report,
 )
 from packing_planner.learning.label_shards import shard_paths
 from packing_planner.learning.worker_data import SYMMETRIES, LabelledStates, WorkerSample
@@ -190,10 +189,9 @@ def train_worker(
                          "box_resolution": config.box.resolution}
                 save_checkpoint(checkpoint, saved)
                 save_checkpoint(out / WEIGHTS_NAME, shippable_worker(saved))
+                write_report(out, rows, LOG_FIELDS, "distillation loss",
+                             [("validation_agreement", "validation agreement with the teacher")])
                 last_save = time.monotonic()
-    write_log(out / "log.csv", rows, LOG_FIELDS)
-    plot_curve(out / "curve.png", rows, "distillation loss",
-               [("validation_agreement", "validation agreement with the teacher")])
     return rows[-1] if rows else {}
 
 

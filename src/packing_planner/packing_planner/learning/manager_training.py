@@ -40,9 +40,8 @@ from packing_planner.learning.training_io import (
     TrainingRun,
     gradient_step,
     half_precision,
-    plot_curve,
     save_checkpoint,
-    write_log,
+    write_report,
 )
 from packing_planner.learning.label_shards import shard_paths
 from packing_planner.policies.placement import HeightmapMinimization
@@ -191,13 +190,12 @@ def train_manager(
                 run.step, run.rows = step, rows
                 save_checkpoint(checkpoint, {**run.state(), **described})
                 save_checkpoint(out / WEIGHTS_NAME, {**described, "model": half_precision(net.state_dict())})
+                write_report(out, rows, LOG_FIELDS, "distillation loss (cross-entropy)", [
+                    ("validation_agreement", "validation agreement with the teacher"),
+                    ("validation_objects", "validation objects packed (sp+hm)"),
+                    ("validation_objective", "validation J (sp+hm)"),
+                ])
                 last_save = time.monotonic()
-    write_log(out / "log.csv", rows, LOG_FIELDS)
-    plot_curve(out / "curve.png", rows, "distillation loss (cross-entropy)", [
-        ("validation_agreement", "validation agreement with the teacher"),
-        ("validation_objects", "validation objects packed (sp+hm)"),
-        ("validation_objective", "validation J (sp+hm)"),
-    ])
     return rows[-1] if rows else {}
 
 

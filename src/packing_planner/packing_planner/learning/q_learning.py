@@ -55,7 +55,7 @@ from packing_planner.learning.manager_training import VALIDATION_SEED, batch_ten
 from packing_planner.learning.placement_net import PlacementUNet, bf16_supported
 from packing_planner.learning.replay import ReplayBuffer, Transition
 from packing_planner.learning.student_inputs import CHANNELS as WORKER_CHANNELS
-from packing_planner.learning.training_io import gradient_step, half_precision, plot_curve, save_checkpoint, write_log
+from packing_planner.learning.training_io import gradient_step, half_precision, save_checkpoint, write_report
 from packing_planner.learning.worker_data import SYMMETRIES, LabelledStates
 from packing_planner.policies.placement import HeightmapMinimization
 from packing_planner.policies.sequence import BoundingBoxSequence
@@ -370,17 +370,12 @@ def train_q(train: TrainQConfig, config: PackingConfig, models: Sequence[ObjectM
                     last_save = time.monotonic()
     finally:
         simulator.close()
-    write_log(out / "log.csv", rows, LOG_FIELDS)
-    plot_curve(out / "curve.png", [r for r in rows if r["train_loss"] is not None], "Huber loss (0.01 J)", [
-        ("validation_objects", "validation objects packed (greedy)", "hm_validation_objects"),
-        ("validation_objective", "validation J (greedy)", "hm_validation_objective"),
-    ])
     return rows[-1] if rows else {}
 
 
 def _save(out: Path, train: TrainQConfig, learners: _Learners, rng: np.random.Generator, episode: int,
           rows: list[dict[str, Any]], config: PackingConfig) -> None:
-    """The resumable checkpoint and the float16 weights that load as `pp` (and `sp`) checkpoints."""
+    """The resumable checkpoint, the float16 weights that load as `pp` (and `sp`) checkpoints, log and curve."""
     save_checkpoint(out / CHECKPOINT_NAME, {"learners": learners.state(), "numpy_rng": rng.bit_generator.state,
                                             "torch_rng": torch.get_rng_state(), "episode": episode, "log": rows,
                                             "train_config": asdict(train)})
@@ -398,3 +393,7 @@ def _save(out: Path, train: TrainQConfig, learners: _Learners, rng: np.random.Ge
                                              "train_config": manager_config, "channels": MANAGER_CHANNELS,
                                              "role": "manager", "box_resolution": config.box.resolution,
                                              "episode": episode, "log": rows})
+    write_report(out, rows, LOG_FIELDS, "Huber loss (0.01 J)", [
+        ("validation_objects", "validation objects packed (greedy)", "hm_validation_objects"),
+        ("validation_objective", "validation J (greedy)", "hm_validation_objective"),
+    ])

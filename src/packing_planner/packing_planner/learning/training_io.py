@@ -88,6 +88,13 @@ def write_log(path: Path, rows: Sequence[dict[str, float]], fields: Sequence[str
         writer.writerows(rows)
 
 
+def write_report(out: Path, rows: Sequence[dict[str, Any]], fields: Sequence[str], loss_label: str,
+                 panels: Sequence[tuple[str, ...]]) -> None:
+    """OUT/log.csv and OUT/curve.png, rewritten at every checkpoint so that a stopped run has both."""
+    write_log(out / "log.csv", rows, fields)
+    plot_curve(out / "curve.png", rows, loss_label, panels)
+
+
 def plot_curve(path: Path, rows: Sequence[dict[str, float]], loss_label: str,
                panels: Sequence[tuple[str, ...]]) -> None:
     """Loss (train and validation) on the left, then one panel per (log field, label[, reference field]).
@@ -101,11 +108,11 @@ def plot_curve(path: Path, rows: Sequence[dict[str, float]], loss_label: str,
 
     if not rows:
         return
-    steps = [r["step"] for r in rows]
     figure, axes = plt.subplots(1, 1 + len(panels), figsize=(4.5 * (1 + len(panels)), 3.5))
-    axes[0].plot(steps, [r["train_loss"] for r in rows], label="train")
-    if any(r.get("validation_loss") is not None for r in rows):
-        axes[0].plot(steps, [r["validation_loss"] for r in rows], label="validation")
+    for field, label in (("train_loss", "train"), ("validation_loss", "validation")):
+        points = [(r["step"], r[field]) for r in rows if r.get(field) is not None]
+        if points:
+            axes[0].plot([p[0] for p in points], [p[1] for p in points], label=label)
     axes[0].set(xlabel="step", ylabel=loss_label)
     axes[0].legend()
     for axis, (field, label, *reference) in zip(axes[1:], panels):
