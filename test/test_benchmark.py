@@ -367,3 +367,33 @@ def test_rows_name_their_machine_and_rows_from_two_machines_are_flagged(sharded_
         result = tiny_run(tiny_models, out)
     assert result["config"]["machines"] == sorted(["another CPU", machine_signature()])
     assert "2 machines" in caplog.text
+
+
+def _run_json(path, seed, methods):
+    """A benchmark JSON of two hard cases with the given {method: [(packed, objective), ...]}."""
+    rows = {m: [{"method": m, "case": case, "seed": seed, "packed": packed, "objective": objective,
+                 "compactness": 0.3, "pyramidality": 0.4, "stability": 0.5, "latency_s": 0.1}
+                for case, (packed, objective) in enumerate(values)] for m, values in methods.items()}
+    config = {"set": "hard", "seed": seed, "items": 50, "split": "test", "machines": ["m"], "shard_key": "k"}
+    path.write_text(json.dumps({"methods": {m: {"cases": r} for m, r in rows.items()}, "config": config}))
+    return path
+
+
+def test_merging_benchmarks_pairs_runs_of_the_same_cases_and_renames_methods(tmp_path):
+    import importlib.util
+
+    spec = importlib.util.spec_from_file_location("merge", ROOT / "scripts" / "merge_benchmarks.py")
+    merge = importlib.util.module_from_spec(spec)
+    spec.loader.exec_module(merge)
+    old = _run_json(tmp_path / "old.json", 0, {"sp-pp": [(30, 0.5), (32, 0.6)], "random+hm": [(29, 0.4), (30, 0.5)]})
+    new = _run_json(tmp_path / "new.json", 0, {"sp-pp": [(33, 0.55), (35, 0.6)]})
+    result = merge.merge([f"{new}:sp-pp", f"{old}:sp-pp=sp-pp@old", f"{old}:random+hm"], "random+hm")
+    assert list(result["methods"]) == ["sp-pp", "sp-pp@old", "random+hm"]
+    assert result["paired"]["sp-pp"]["packed"]["mean"] == pytest.approx(4.5)
+    assert result["paired"]["sp-pp@old"]["objective"]["mean"] == pytest.approx(0.1)
+    assert [s["file"] for s in result["config"]["merged_from"]] == [str(new), str(old), str(old)]
+    other_cases = _run_json(tmp_path / "seed1.json", 1, {"sp-pp": [(33, 0.55), (35, 0.6)]})
+    with pytest.raises(SystemExit, match="not the same cases"):
+        merge.merge([f"{old}:random+hm", f"{other_cases}:sp-pp"], "random+hm")
+    with pytest.raises(SystemExit, match="same method name"):
+        merge.merge([f"{old}:sp-pp", f"{new}:sp-pp"], "sp-pp")
