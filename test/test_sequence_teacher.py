@@ -7,7 +7,8 @@ from packing_sim.object_model import ObjectInstance
 from packing_sim.object_views import square_principal_views
 
 from packing_planner.geometry.object_heightmaps import instance_heightmaps
-from packing_planner.learning.manager_inputs import CHANNELS, FIT_CLIP, candidate_planes, fit_map
+from packing_planner.learning.manager_inputs import (CHANNELS, FIT_CLIP, candidate_planes, fit_map, fit_shapes,
+                                                     state_planes)
 from packing_planner.policies.sequence_teachers import TIE_BONUS, BestFitSequence, added_volume, tied_scores
 from packing_planner.policies.state import PackingState
 from packing_planner.settings import HeuristicConfig, PackingConfig
@@ -165,6 +166,14 @@ def test_the_fit_map_reads_one_for_a_cuboid_on_the_floor_and_more_over_a_hole(mo
     assert absolute[25, 25] * FIT_CLIP == pytest.approx(1 + voids, rel=0.02)
     assert np.allclose(fit_map(empty, *_surfaces(views), CONFIG.box, 4, exponent=0.0)[legal] * FIT_CLIP, 1.0,
                        atol=0.02)
+
+    # the episode computes the object's fit shapes once: the planes they give are the same
+    brick = cube_instance(model_factory, 1, (0.06, 0.14, 0.05))
+    brick_views = square_principal_views(brick.scaled_mesh(), CONFIG.box.pixel_size)
+    for box_heightmap in (empty, step):
+        assert np.array_equal(state_planes(box_heightmap, brick_views, CONFIG.box, 4, 0.5,
+                                           shapes=fit_shapes(brick_views, 4)),
+                              state_planes(box_heightmap, brick_views, CONFIG.box, 4, 0.5))
 
 
 def _surfaces(views):

@@ -87,24 +87,40 @@ def bottom_levels(bottom: np.ndarray) -> BottomLevels:
     widths = c1[first] - c0[first]
     rectangle = (heights >= RECTANGLE_MIN_ROWS) & (heights * widths >= RECTANGLE_MIN_PIXELS)
 
-    in_rectangle = np.zeros(rows.size, bool)
-    for run in by_stack[np.repeat(rectangle, heights)]:
-        in_rectangle[starts[run] : ends[run]] = True
+    # pixels of the rectangles' runs (disjoint intervals of the sorted pixels), by a difference array
+    runs = by_stack[np.repeat(rectangle, heights)]
+    marks = np.zeros(rows.size + 1, np.int32)
+    np.add.at(marks, starts[runs], 1)
+    np.add.at(marks, ends[runs], -1)
+    in_rectangle = np.cumsum(marks[:-1]) > 0
     rectangles: dict[float, list[tuple[int, int, int, int]]] = {}
     for k in np.flatnonzero(rectangle):
         i = first[k]
         rectangles.setdefault(float(v[i]), []).append((int(r[i]), int(c0[i]), int(heights[k]), int(widths[k])))
 
+    # the residual pixels, grouped by level (the pixels are sorted by level): each group's bounding box is
+    # its mask, all masks carved out of one buffer
     levels, level_starts = np.unique(values, return_index=True)
-    level_ends = np.append(level_starts[1:], values.size)
-    parts = []
-    for level, start, end in zip(levels, level_starts, level_ends):
-        rest = ~in_rectangle[start:end]
-        mask, corner = None, (0, 0)
-        if rest.any():
-            mask_rows, mask_cols = rows[start:end][rest], cols[start:end][rest]
-            corner = (int(mask_rows.min()), int(mask_cols.min()))
-            mask = np.zeros((mask_rows.max() - corner[0] + 1, mask_cols.max() - corner[1] + 1), np.uint8)
-            mask[mask_rows - corner[0], mask_cols - corner[1]] = 1
-        parts.append(LevelPart(float(level), tuple(rectangles.get(float(level), ())), mask, corner))
+    level_of = np.repeat(np.arange(levels.size), np.diff(np.append(level_starts, values.size)))
+    residual = np.flatnonzero(~in_rectangle)
+    masks: dict[int, tuple[np.ndarray, tuple[int, int]]] = {}
+    if residual.size:
+        residual_level = level_of[residual]
+        group = np.flatnonzero(np.append(True, residual_level[1:] != residual_level[:-1]))
+        res_rows, res_cols = rows[residual], cols[residual]
+        row0, col0 = np.minimum.reduceat(res_rows, group), np.minimum.reduceat(res_cols, group)
+        mask_rows = np.maximum.reduceat(res_rows, group) - row0 + 1
+        mask_cols = np.maximum.reduceat(res_cols, group) - col0 + 1
+        offset = np.append(0, np.cumsum(mask_rows * mask_cols))
+        member = np.repeat(np.arange(group.size), np.diff(np.append(group, residual.size)))
+        buffer = np.zeros(offset[-1], np.uint8)
+        buffer[offset[member] + (res_rows - row0[member]) * mask_cols[member] + res_cols - col0[member]] = 1
+        for g, level, r0, c0_, h, w, o in zip(range(group.size), residual_level[group].tolist(), row0.tolist(),
+                                              col0.tolist(), mask_rows.tolist(), mask_cols.tolist(),
+                                              offset.tolist()):
+            masks[level] = (buffer[o : o + h * w].reshape(h, w), (r0, c0_))
+    parts = [
+        LevelPart(float(level), tuple(rectangles.get(float(level), ())), *masks.get(index, (None, (0, 0))))
+        for index, level in enumerate(levels.tolist())
+    ]
     return BottomLevels(bottom.shape, tuple(parts))

@@ -19,7 +19,8 @@ import torch
 from packing_sim.object_model import ObjectInstance
 
 from packing_planner.learning.manager_data import slot_ranks
-from packing_planner.learning.manager_inputs import CHANNELS, FIT_CHANNELS, assemble, state_planes, view_planes
+from packing_planner.learning.manager_inputs import (CHANNELS, FIT_CHANNELS, FitShape, assemble, fit_shapes,
+                                                     state_planes, view_planes)
 from packing_planner.learning.manager_net import ManagerNet
 from packing_planner.learning.placement_net import bf16_supported
 from packing_planner.learning.training_io import factor_at, read_checkpoint
@@ -91,7 +92,8 @@ class LearnedSequence:
     def __init__(self, config: PackingConfig, manager: LoadedManager) -> None:
         self._config = config
         self.manager = manager
-        self._objects: dict[int, np.ndarray] = {}  # instance id -> view planes (fixed for the episode)
+        self._objects: dict[int, tuple[np.ndarray, tuple[FitShape, FitShape]]] = {}  # instance id -> its view
+        # planes and fit shapes (fixed for the episode)
 
     def rank(self, state: PackingState) -> list[ObjectInstance]:
         slots = list(state.candidates)
@@ -107,9 +109,10 @@ class LearnedSequence:
         planes = []
         for instance, views in slots:
             if instance.instance_id not in self._objects:
-                self._objects[instance.instance_id] = view_planes(views, box, factor)
-            state = state_planes(box_heightmap, views, box, factor, self.manager.fit_exponent)
-            planes.append(assemble(state, self._objects[instance.instance_id]))
+                self._objects[instance.instance_id] = view_planes(views, box, factor), fit_shapes(views, factor)
+            objects, shapes = self._objects[instance.instance_id]
+            state = state_planes(box_heightmap, views, box, factor, self.manager.fit_exponent, shapes)
+            planes.append(assemble(state, objects))
         tensor = torch.from_numpy(np.stack(planes)[None])
         rank = torch.from_numpy(slot_ranks(len(slots), self._config.top_k)[None])
         valid = torch.ones((1, len(slots)), dtype=torch.bool)

@@ -17,11 +17,14 @@ in [0, 1].
 """
 from __future__ import annotations
 
+from dataclasses import dataclass
+
 import cv2
 import numpy as np
 
 from packing_sim.config import BoxSpec
 
+from packing_planner.geometry.bottom_levels import BottomLevels, bottom_levels
 from packing_planner.geometry.box_heightmap import downsample_max
 from packing_planner.geometry.landing import landing_height_map, legal_mask
 from packing_planner.learning.student_inputs import canvas, working_shape
@@ -55,27 +58,55 @@ def _block_min(image: np.ndarray, factor: int) -> np.ndarray:
     return -downsample_max(-image, factor)
 
 
+@dataclass(frozen=True)
+class FitShape:
+    """One pose of an object at the manager's working resolution, as its fit map needs it (fixed per object)."""
+
+    top: np.ndarray  # float32 block maximum of the top surface
+    footprint: np.ndarray  # bool: cells the pose covers
+    levels: BottomLevels  # block minimum of the bottom, split for Eq. 1
+    height: float  # m
+    volume: float  # box pixels x m: the object's volume at box resolution
+
+
+def fit_shape(top: np.ndarray, bottom: np.ndarray, height: float, factor: int) -> FitShape:
+    """A pose's FitShape from its top and bottom heightmaps (as _stable_pose_surfaces gives them)."""
+    coarse_top, coarse_bottom = downsample_max(top, factor), _block_min(bottom, factor)
+    footprint = np.isfinite(coarse_bottom)
+    volume = max(float(np.sum(top - np.where(np.isfinite(bottom), bottom, top))), 1e-9)
+    return FitShape(coarse_top, footprint, bottom_levels(np.where(footprint, coarse_bottom, np.inf)), height, volume)
+
+
+def fit_shapes(views: np.ndarray, factor: int) -> tuple[FitShape, FitShape]:
+    """The stable pose's FitShapes, as it is and turned a quarter about z (the two fit maps)."""
+    top, bottom, height = _stable_pose_surfaces(views)
+    return fit_shape(top, bottom, height, factor), fit_shape(top.T, bottom.T, height, factor)
+
+
 def fit_map(box_heightmap: np.ndarray, top: np.ndarray, bottom: np.ndarray, height: float, box: BoxSpec,
             factor: int, exponent: float = 1.0) -> np.ndarray:
     """float32 working_shape: added volume / object volume per footprint-centre cell (weighted as
     bestfit's ratio with volume exponent `exponent`), /FIT_CLIP; 1 if illegal."""
     coarse_box = _pooled(box_heightmap[None], factor)[0]
-    coarse_top, coarse_bottom = downsample_max(top, factor), _block_min(bottom, factor)
-    footprint = np.isfinite(coarse_bottom)
+    return shape_fit_map(coarse_box, fit_shape(top, bottom, height, factor), box, factor, exponent)
+
+
+def shape_fit_map(coarse_box: np.ndarray, shape: FitShape, box: BoxSpec, factor: int,
+                  exponent: float = 1.0) -> np.ndarray:
+    """fit_map from the box heightmap at working resolution (block maximum) and the pose's FitShape."""
     fit = np.ones(coarse_box.shape, np.float32)
-    landing = landing_height_map(coarse_box, np.where(footprint, coarse_bottom, np.inf))
-    legal = legal_mask(landing, height, box.height)
+    landing = landing_height_map(coarse_box, shape.levels)
+    legal = legal_mask(landing, shape.height, box.height)
     if not legal.any():
         return fit
-    foot_rows, foot_cols = footprint.shape
+    foot_rows, foot_cols = shape.footprint.shape
     valid_rows, valid_cols = coarse_box.shape[0] - foot_rows + 1, coarse_box.shape[1] - foot_cols + 1
-    under = cv2.filter2D(coarse_box, -1, footprint.astype(np.float32), anchor=(0, 0),
+    under = cv2.filter2D(coarse_box, -1, shape.footprint.astype(np.float32), anchor=(0, 0),
                          borderType=cv2.BORDER_CONSTANT)[:valid_rows, :valid_cols]
     window = (slice(foot_rows // 2, foot_rows // 2 + valid_rows), slice(foot_cols // 2, foot_cols // 2 + valid_cols))
-    area = float(footprint.sum())
-    added = area * landing[window] + float(coarse_top[footprint].sum()) - under
-    volume = max(float(np.sum(top - np.where(np.isfinite(bottom), bottom, top))), 1e-9)  # in box pixels
-    ratio = weighted_ratio(added * factor**2 / volume, volume * box.pixel_size**2, exponent)
+    area = float(shape.footprint.sum())
+    added = area * landing[window] + float(shape.top[shape.footprint].sum()) - under
+    ratio = weighted_ratio(added * factor**2 / shape.volume, shape.volume * box.pixel_size**2, exponent)
     fit[window] = np.where(legal[window], np.clip(ratio, 0.0, FIT_CLIP) / FIT_CLIP, 1.0)
     return fit
 
@@ -98,12 +129,15 @@ def view_planes(views: np.ndarray, box: BoxSpec, factor: int) -> np.ndarray:
 
 
 def state_planes(box_heightmap: np.ndarray, views: np.ndarray, box: BoxSpec, factor: int,
-                 fit_exponent: float = 1.0) -> np.ndarray:
-    """float32 (3, *working_shape): the box plane and the two fit maps, which change with the box."""
-    top, bottom, height = _stable_pose_surfaces(views)
-    fits = [fit_map(box_heightmap, t, b, height, box, factor, fit_exponent)
-            for t, b in ((top, bottom), (top.T, bottom.T))]
-    box_plane = np.clip(_pooled(box_heightmap[None], factor)[0] / np.float32(box.height), 0.0, 1.0)
+                 fit_exponent: float = 1.0, shapes: tuple[FitShape, FitShape] | None = None) -> np.ndarray:
+    """float32 (3, *working_shape): the box plane and the two fit maps, which change with the box.
+
+    shapes: fit_shapes(views, factor) when already computed (they do not change during an episode).
+    """
+    coarse_box = _pooled(box_heightmap[None], factor)[0]
+    fits = [shape_fit_map(coarse_box, shape, box, factor, fit_exponent)
+            for shape in (fit_shapes(views, factor) if shapes is None else shapes)]
+    box_plane = np.clip(coarse_box / np.float32(box.height), 0.0, 1.0)
     return np.stack([box_plane, *fits]).astype(np.float32)
 
 
