@@ -14,6 +14,7 @@ landing-height map of that orientation.
 from __future__ import annotations
 
 from dataclasses import dataclass
+from functools import cached_property
 
 import numpy as np
 
@@ -41,6 +42,16 @@ class BottomLevels:
 
     shape: tuple[int, int]
     parts: tuple[LevelPart, ...]
+
+    @cached_property
+    def kernels(self) -> tuple[tuple[int, int, np.ndarray, float], ...]:
+        """(row, col, flat uint8 kernel, level) of every rectangle and residual mask, for the dilations."""
+        out = []
+        for part in self.parts:
+            out += [(row, col, np.ones((rows, cols), np.uint8), part.level) for row, col, rows, cols in part.rectangles]
+            if part.mask is not None:
+                out.append((*part.mask_corner, part.mask, part.level))
+        return tuple(out)
 
 
 def _check_bottom(bottom: np.ndarray) -> np.ndarray:

@@ -61,19 +61,13 @@ def landing_height_map(box_heightmap: np.ndarray, bottom: np.ndarray | BottomLev
 
     # inside[i, j] is the landing height with the footprint's corner at box pixel (i, j).
     inside = np.full((valid_rows, valid_cols), -np.inf, dtype=np.float32)
-    for part in levels.parts:
-        kernels = [((row, col), np.ones((rows, cols), np.uint8)) for row, col, rows, cols in part.rectangles]
-        if part.mask is not None:
-            kernels.append((part.mask_corner, part.mask))
-        for (row, col), kernel in kernels:
-            # With the anchor at the kernel's (0, 0), dilate(src)[i, j] = max over kernel (a, b) of
-            # src[i + a, j + b]; src is cut so that no output pixel we keep reads past its border.
-            source = box_heightmap[
-                row : row + valid_rows + kernel.shape[0] - 1,
-                col : col + valid_cols + kernel.shape[1] - 1,
-            ]
-            dilated = cv2.dilate(source, kernel, anchor=(0, 0), borderType=cv2.BORDER_REPLICATE)
-            np.maximum(inside, dilated[:valid_rows, :valid_cols] - part.level, out=inside)
+    for row, col, kernel, level in levels.kernels:
+        # With the anchor at the kernel's (0, 0), dilate(src)[i, j] = max over kernel (a, b) of
+        # src[i + a, j + b]; src is cut so that no output pixel we keep reads past its border.
+        rows, cols = kernel.shape
+        source = box_heightmap[row : row + valid_rows + rows - 1, col : col + valid_cols + cols - 1]
+        dilated = cv2.dilate(source, kernel, anchor=(0, 0), borderType=cv2.BORDER_REPLICATE)
+        np.maximum(inside, dilated[:valid_rows, :valid_cols] - level, out=inside)
 
     landing[inside_window] = inside
     return landing

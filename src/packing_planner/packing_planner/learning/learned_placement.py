@@ -27,7 +27,7 @@ import torch
 from packing_sim.config import BoxSpec
 from packing_sim.object_model import GEOMETRIES
 
-from packing_planner.geometry.landing import landing_height_map
+from packing_planner.geometry.landing import landing_height_maps
 from packing_planner.geometry.object_heightmaps import OrientedHeightmaps
 from packing_planner.learning.placement_net import PlacementUNet, bf16_supported
 from packing_planner.learning.student_inputs import CHANNELS, orientation_planes
@@ -133,10 +133,9 @@ class LearnedPlacement(HeightmapMinimization):
         factor = self.worker.factor_at(self._box.resolution)
         orientations = list({id(c.heightmaps): c.heightmaps for c in choices}.values())
         slot = {id(o): i for i, o in enumerate(orientations)}
-        planes = np.stack([
-            orientation_planes(box_heightmap, o, landing_height_map(box_heightmap, o.levels), self._box, factor)
-            for o in orientations
-        ])
+        landings = landing_height_maps(box_heightmap, [o.levels for o in orientations])
+        planes = np.stack([orientation_planes(box_heightmap, o, landing, self._box, factor)
+                           for o, landing in zip(orientations, landings)])
         tensor = torch.from_numpy(planes)
         if self.worker.bf16:
             tensor = tensor.to(memory_format=torch.channels_last)
