@@ -133,7 +133,8 @@ def run_kernel_bench(config: PackingConfig, repeats: int = 5) -> str:
                 for s in oriented_sets]
         for s in oriented_sets:
             policy.choose(box_heightmap, s)  # fills the caches that the warm timing reuses
-        warm = [_best_of(lambda s=s: policy.choose(box_heightmap, s), repeats) for s in oriented_sets]
+        # a fresh copy of the box each time: HM keeps its choices on the box heightmap it was given
+        warm = [_best_of(lambda s=s: policy.choose(box_heightmap.copy(), s), repeats) for s in oriented_sets]
         rows.append((f"{label} (mean per object, half-full box)",
                      f"{1e3 * np.mean(warm):.1f} ms ({1e3 * np.mean(cold):.1f} ms for an object's first)"))
     rows.append((f"settle one object in PyBullet (median of {len(settles)})", f"{1e3 * statistics.median(settles):.0f} ms"))
