@@ -160,6 +160,24 @@ def test_sp_hm_plans_a_case_with_a_trained_checkpoint(labelled, tiny_checkpoint)
         result.simulator.close()
 
 
+
+def test_a_manager_kept_across_scenes_scores_a_new_object_under_an_old_id_afresh(labelled, tiny_checkpoint):
+    from packing_sim.object_model import ObjectInstance
+    from packing_planner.learning.learned_sequence import LearnedSequence, load_manager
+    from packing_planner.policies.state import ObjectViewCache
+
+    models, _, _ = labelled
+    manager = load_manager(tiny_checkpoint)
+    box = np.zeros(CONFIG.box.shape, np.float32)
+    box[:, 100:] = 0.05
+    first, second = (ObjectInstance(0, model, 1.0) for model in models[:2])  # two scenes, both with object id 0
+    kept = LearnedSequence(CONFIG, manager)  # as manager_node keeps its policy between requests
+    before = kept.score(box, [(first, ObjectViewCache(CONFIG.box.pixel_size).views(first))])
+    views = ObjectViewCache(CONFIG.box.pixel_size).views(second)
+    after = kept.score(box, [(second, views)])
+    assert np.array_equal(after, LearnedSequence(CONFIG, manager).score(box, [(second, views)]))
+    assert not np.array_equal(after, before)
+
 def test_bad_manager_checkpoints_are_refused_naming_the_file(tiny_checkpoint, tmp_path, monkeypatch):
     from conftest import check_checkpoint_rules
     from packing_planner.learning.learned_sequence import load_manager

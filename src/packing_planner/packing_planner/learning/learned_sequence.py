@@ -92,8 +92,9 @@ class LearnedSequence:
     def __init__(self, config: PackingConfig, manager: LoadedManager) -> None:
         self._config = config
         self.manager = manager
-        self._objects: dict[int, tuple[np.ndarray, tuple[FitShape, FitShape]]] = {}  # instance id -> its view
-        # planes and fit shapes (fixed for the episode)
+        # instance id -> (the views they were computed from, its view planes, its fit shapes): fixed for an
+        # episode; a policy kept across episodes (manager_node) sees new objects under the same ids
+        self._objects: dict[int, tuple[np.ndarray, np.ndarray, tuple[FitShape, FitShape]]] = {}
 
     def rank(self, state: PackingState) -> list[ObjectInstance]:
         slots = list(state.candidates)
@@ -108,9 +109,11 @@ class LearnedSequence:
         factor = self.manager.factor_at(box.resolution)
         planes = []
         for instance, views in slots:
-            if instance.instance_id not in self._objects:
-                self._objects[instance.instance_id] = view_planes(views, box, factor), fit_shapes(views, factor)
-            objects, shapes = self._objects[instance.instance_id]
+            cached = self._objects.get(instance.instance_id)
+            if cached is None or cached[0] is not views:
+                cached = views, view_planes(views, box, factor), fit_shapes(views, factor)
+                self._objects[instance.instance_id] = cached
+            _, objects, shapes = cached
             state = state_planes(box_heightmap, views, box, factor, self.manager.fit_exponent, shapes)
             planes.append(assemble(state, objects))
         tensor = torch.from_numpy(np.stack(planes)[None])
