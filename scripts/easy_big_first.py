@@ -13,6 +13,8 @@ from packing_planner.policies.methods import make_method
 from packing_planner.settings import load_config
 
 class BigFirst:
+    """The inner order until the box is filled to tau of its height, then the largest volume first."""
+
     def __init__(self, inner, tau, height):
         self.inner, self.tau, self.height, self.name = inner, tau, height, inner.name
     def rank(self, state):
@@ -28,12 +30,15 @@ for index in range(int(sys.argv[1]), int(sys.argv[2])):
     case = prepare_case(config, models, 50, 700000 + index, split="train", progress=False)
     for tau in taus:
         manager, worker = benchmark.method_checkpoints("sp-pp", None, None)
-        sequence, policy = make_method("sp-pp", config, seed=index, sequence_checkpoint=manager, placement_checkpoint=worker)
+        sequence, policy = make_method("sp-pp", config, seed=index, sequence_checkpoint=manager,
+                                       placement_checkpoint=worker)
         sequence = BigFirst(sequence, tau, config.box.height)
         maps, _ = benchmark._heightmaps_of(benchmark.Unit(0, index, "sp-pp"), case, policy_geometry(policy, config))
         fresh = {key: [replace(o) for o in oriented] for key, oriented in maps.items()}
         plan = PackingPlan(method="sp-pp", set_name="easy", seed=index, items=len(case))
-        simulator = benchmark._worker["simulator"]; simulator.reset()
-        run_episode(case, sequence, PolicyPlacer(policy, fresh, config.box.pixel_size, trials=simulator), simulator, config, plan)
+        simulator = benchmark._worker["simulator"]
+        simulator.reset()
+        run_episode(case, sequence, PolicyPlacer(policy, fresh, config.box.pixel_size, trials=simulator),
+                    simulator, config, plan)
         m = plan.metrics
         print(f"seed {index} tau {tau} packed {m.packed:2d} C {m.compactness:.3f} P {m.pyramidality:.3f} S {m.stability:.3f} J {m.objective:.3f} lat {m.latency_s:.2f}", flush=True)
