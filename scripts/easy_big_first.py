@@ -41,4 +41,5 @@ for index in range(int(sys.argv[1]), int(sys.argv[2])):
         run_episode(case, sequence, PolicyPlacer(policy, fresh, config.box.pixel_size, trials=simulator),
                     simulator, config, plan)
         m = plan.metrics
-        print(f"seed {index} tau {tau} packed {m.packed:2d} C {m.compactness:.3f} P {m.pyramidality:.3f} S {m.stability:.3f} J {m.objective:.3f} lat {m.latency_s:.2f}", flush=True)
+        print(f"seed {index} tau {tau} packed {m.packed:2d} C {m.compactness:.3f} P {m.pyramidality:.3f} "
+              f"S {m.stability:.3f} J {m.objective:.3f} lat {m.latency_s:.2f}", flush=True)
