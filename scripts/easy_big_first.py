@@ -1,6 +1,8 @@
-"""Experiment (tried, not kept): sp-pp, but once the heightmap mean passes tau * box height, largest volume first.
+"""Experiment (tried, not kept): sp-pp, but largest volume first once the heightmap mean passes tau * box height
+(late), or until it does (early).
 
-Usage: easy_big_first.py FIRST LAST TAU[,TAU...]  (easy training cases, seeds 700000 + i, as easy_leftovers.py)
+Usage: easy_big_first.py FIRST LAST TAU[,TAU...] [late|early]  (easy training cases, seeds 700000 + i, as
+easy_leftovers.py)
 """
 import sys
 from dataclasses import replace
@@ -13,12 +15,12 @@ from packing_planner.policies.methods import make_method
 from packing_planner.settings import load_config
 
 class BigFirst:
-    """The inner order until the box is filled to tau of its height, then the largest volume first."""
+    """Largest volume first past (late) or below (early) a fill of tau of the box height, else the inner order."""
 
-    def __init__(self, inner, tau, height):
-        self.inner, self.tau, self.height, self.name = inner, tau, height, inner.name
+    def __init__(self, inner, tau, height, early):
+        self.inner, self.tau, self.height, self.early, self.name = inner, tau, height, early, inner.name
     def rank(self, state):
-        if float(np.mean(state.box_heightmap)) >= self.tau * self.height:
+        if (float(np.mean(state.box_heightmap)) < self.tau * self.height) == self.early:
             return sorted(state.remaining, key=lambda o: (-o.volume, o.instance_id))
         return self.inner.rank(state)
 
@@ -26,13 +28,14 @@ config = load_config(None)
 benchmark._init_worker(config)
 _, models = load_set(config, "easy", progress=False)
 taus = [float(t) for t in sys.argv[3].split(",")]
+early = len(sys.argv) > 4 and sys.argv[4] == "early"
 for index in range(int(sys.argv[1]), int(sys.argv[2])):
     case = prepare_case(config, models, 50, 700000 + index, split="train", progress=False)
     for tau in taus:
         manager, worker = benchmark.method_checkpoints("sp-pp", None, None)
         sequence, policy = make_method("sp-pp", config, seed=index, sequence_checkpoint=manager,
                                        placement_checkpoint=worker)
-        sequence = BigFirst(sequence, tau, config.box.height)
+        sequence = BigFirst(sequence, tau, config.box.height, early)
         maps, _ = benchmark._heightmaps_of(benchmark.Unit(0, index, "sp-pp"), case, policy_geometry(policy, config))
         fresh = {key: [replace(o) for o in oriented] for key, oriented in maps.items()}
         plan = PackingPlan(method="sp-pp", set_name="easy", seed=index, items=len(case))
