@@ -126,10 +126,10 @@ def bottom_levels(bottom: np.ndarray) -> BottomLevels:
         member = np.repeat(np.arange(group.size), np.diff(np.append(group, residual.size)))
         buffer = np.zeros(offset[-1], np.uint8)
         buffer[offset[member] + (res_rows - row0[member]) * mask_cols[member] + res_cols - col0[member]] = 1
-        for g, level, r0, c0_, h, w, o in zip(range(group.size), residual_level[group].tolist(), row0.tolist(),
-                                              col0.tolist(), mask_rows.tolist(), mask_cols.tolist(),
-                                              offset.tolist()):
-            masks[level] = (buffer[o : o + h * w].reshape(h, w), (r0, c0_))
+        for level, top, left, height, width, start in zip(residual_level[group].tolist(), row0.tolist(),
+                                                          col0.tolist(), mask_rows.tolist(), mask_cols.tolist(),
+                                                          offset.tolist()):
+            masks[level] = (buffer[start : start + height * width].reshape(height, width), (top, left))
     parts = [
         LevelPart(float(level), tuple(rectangles.get(float(level), ())), *masks.get(index, (None, (0, 0))))
         for index, level in enumerate(levels.tolist())
