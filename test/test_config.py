@@ -40,6 +40,7 @@ def test_override_one_field_keeps_the_rest():
         ({"box": 3}, "must be a mapping"),
         ({"top_k": 0}, "at least 1"),
         ({"top_k_irregular": -1}, r"0 \(off\)"),
+        ({"heuristics": {"manager_volume_bias": float("nan")}}, "manager_volume_bias=nan must be finite"),
     ],
 )
 def test_bad_values_name_the_problem(values, message):

@@ -178,6 +178,30 @@ def test_a_manager_kept_across_scenes_scores_a_new_object_under_an_old_id_afresh
     assert np.array_equal(after, LearnedSequence(CONFIG, manager).score(box, [(second, views)]))
     assert not np.array_equal(after, before)
 
+def test_the_volume_bias_moves_larger_objects_up_the_learned_order(labelled, tiny_checkpoint):
+    from dataclasses import replace
+    from packing_sim.object_model import ObjectInstance
+    from packing_planner.learning.learned_sequence import LearnedSequence, load_manager
+    from packing_planner.policies.state import ObjectViewCache, PackingState
+
+    models, _, _ = labelled
+    manager = load_manager(tiny_checkpoint)
+    objects = [ObjectInstance(i, model, 1.0) for i, model in enumerate(models)]
+    state = PackingState(np.zeros(CONFIG.box.shape, np.float32), objects, 0.0, top_k=CONFIG.top_k,
+                         views=ObjectViewCache(CONFIG.box.pixel_size))
+    slots = [c.instance for c in state.candidates]
+    scores = LearnedSequence(CONFIG, manager).score(state.box_heightmap, [(c.instance, c.views) for c in
+                                                                         state.candidates])
+    plain = LearnedSequence(CONFIG, manager).rank(state)
+    assert [o.instance_id for o in plain[:len(slots)]] == [slots[k].instance_id for k in np.argsort(-scores)]
+    biased = replace(CONFIG, heuristics=replace(CONFIG.heuristics, manager_volume_bias=1e6))
+    ranked = LearnedSequence(biased, manager).rank(state)[:len(slots)]
+    assert [o.volume for o in ranked] == sorted((o.volume for o in slots), reverse=True)
+    smallest = replace(CONFIG, heuristics=replace(CONFIG.heuristics, manager_volume_bias=-1e6))
+    ranked = LearnedSequence(smallest, manager).rank(state)[:len(slots)]
+    assert [o.volume for o in ranked] == sorted(o.volume for o in slots)
+
+
 def test_bad_manager_checkpoints_are_refused_naming_the_file(tiny_checkpoint, tmp_path, monkeypatch):
     from conftest import check_checkpoint_rules
     from packing_planner.learning.learned_sequence import load_manager

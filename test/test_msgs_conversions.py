@@ -370,6 +370,17 @@ def test_object_views_round_trip(views):
     np.testing.assert_array_equal(fields["views"], views)
 
 
+def test_object_views_carry_a_known_shape_difficulty_or_none():
+    msg = object_views_to_msg(1, "a", "", 1.0, 1e-4, (0.1, 0.1, 0.1), example_views(), difficulty="hard")
+    assert msg_to_object_views(msg)["difficulty"] == "hard"
+    assert object_views_to_msg(1, "a", "", 1.0, 1e-4, (0.1, 0.1, 0.1), None).difficulty == ""
+    with pytest.raises(MessageValidationError, match="difficulty must be 'easy', 'hard' or ''"):
+        object_views_to_msg(1, "a", "", 1.0, 1e-4, (0.1, 0.1, 0.1), None, difficulty="medium")
+    msg.difficulty = "Hard"
+    with pytest.raises(MessageValidationError, match="object 1: difficulty must be"):
+        msg_to_object_views(msg)
+
+
 def test_views_need_six_of_one_shape():
     with pytest.raises(MessageValidationError, match=r"shape \(6, rows, columns\)"):
         object_views_to_msg(1, "a", "", 1.0, 1e-4, (0.1, 0.1, 0.1), example_views()[:5])

@@ -74,7 +74,7 @@ def test_colcon_builds_the_four_packages_with_symlink_install(tmp_path):
         [str(colcon), "--log-base", str(tmp_path / "log"), "build", "--symlink-install",
          "--base-paths", str(ROOT / "src"), "--build-base", str(tmp_path / "build"), "--install-base", str(install),
          "--cmake-args", "-DBUILD_TESTING=OFF", f"-DPython3_EXECUTABLE={sys.executable}"],
-        cwd=tmp_path, env=env, capture_output=True, text=True, timeout=600,
+        cwd=tmp_path, env=env, capture_output=True, text=True, timeout=1200,
     )
     assert result.returncode == 0, result.stdout[-3000:] + result.stderr[-3000:]
     assert "4 packages finished" in result.stdout

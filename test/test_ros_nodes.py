@@ -181,6 +181,32 @@ def test_select_object_chooses_among_the_episodes_top_k(tiny_instances):
         assert select_object(VolumeSequence(), "volume", empty, hard, config)[0].instance_id == expected
 
 
+def test_catalog_entries_carry_the_shape_difficulty_that_widens_the_managers_k(tiny_instances):
+    import dataclasses
+
+    from conftest import as_hard
+
+    from packing_msgs_py import MessageValidationError
+    from packing_planner.policies.state import candidate_count
+    from packing_planner.ros.remote import catalog_instance
+    from packing_sim.object_model import ObjectInstance
+    from packing_sim.sim_node import object_views_message
+
+    hard = [as_hard(o) for o in tiny_instances]
+    hard = [ObjectInstance(o.instance_id, dataclasses.replace(o.model, mesh_path=f"/m/{o.instance_id}.obj"), o.scale)
+            for o in hard]
+    entries = [object_views_message(o, 0.002, with_views=False) for o in hard]
+    received = [catalog_instance(entry) for entry in entries]
+    assert [o.model.difficulty for o in received] == ["hard"] * 3
+    assert candidate_count(received, 1, 2) == 2  # as in process: K widens while most objects are hard
+    assert without_views(entries[0]).difficulty == "hard"
+    entries[0].difficulty = ""  # a catalog from elsewhere that does not say
+    assert catalog_instance(entries[0]).model.difficulty == "unknown"
+    entries[0].difficulty = "medium"
+    with pytest.raises(MessageValidationError, match="object 0: difficulty must be 'easy', 'hard' or ''"):
+        catalog_instance(entries[0])
+
+
 # --- the running suite ------------------------------------------------------------------------------
 
 
@@ -265,6 +291,7 @@ def test_reset_scene_publishes_the_catalog_with_views_and_the_empty_box(suite):
     objects = response.catalog.objects
     assert [o.object_id for o in objects] == [0, 1, 2]
     assert all(len(o.views) == 6 and o.views[0].encoding == "32FC1" for o in objects)
+    assert all(o.difficulty in ("easy", "hard") for o in objects)  # the pool's shape rule, which K reads
     brick = objects[0]
     assert sorted((brick.size.x, brick.size.y, brick.size.z)) == pytest.approx([0.05, 0.08, 0.12], abs=1e-6)
     assert brick.views[0].height <= 62  # canvas just big enough for a 12 cm object at 2 mm pixels

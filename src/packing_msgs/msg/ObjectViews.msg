@@ -15,3 +15,6 @@ sensor_msgs/Image[] views
 # m, centre of mass of the scaled instance in its canonical frame (the worker needs it
 # for the static-stability test)
 geometry_msgs/Point center_of_mass
+# "easy" or "hard": the pool's shape rule (bounding-box fill, convexity, thinness; packing_sim.object_sets),
+# which the manager's number of candidates reads (top_k_irregular); "" when not known (counts as easy)
+string difficulty

@@ -11,7 +11,9 @@ the plan types on a machine without ROS.
 from importlib import import_module
 
 _EXPORTS = {
+    "DIFFICULTIES": "catalog",
     "VIEW_NAMES": "catalog",
+    "checked_difficulty": "catalog",
     "catalog_to_msg": "catalog",
     "msg_to_catalog": "catalog",
     "msg_to_object_views": "catalog",

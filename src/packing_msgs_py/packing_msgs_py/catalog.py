@@ -19,17 +19,27 @@ from packing_msgs_py.headers import Stamp, make_header
 from packing_msgs_py.heightmaps import heightmap_to_image, image_to_heightmap
 
 VIEW_NAMES = ("front", "rear", "left", "right", "top", "bottom")
+DIFFICULTIES = ("easy", "hard", "")  # ObjectViews.difficulty: the pool's shape rule; "" not known
+
+
+def checked_difficulty(difficulty: str, object_id: int | None = None) -> str:
+    """`difficulty` if it is one of DIFFICULTIES, else MessageValidationError naming the object."""
+    if difficulty not in DIFFICULTIES:
+        owner = "" if object_id is None else f"object {object_id}: "
+        raise MessageValidationError(f"{owner}difficulty must be 'easy', 'hard' or '' (not known), got {difficulty!r}")
+    return difficulty
 
 
 def object_views_to_msg(object_id: int, name: str, mesh_path: str, scale: float, volume: float,
                         size: Sequence[float], views: np.ndarray | None,
                         frame_id: str = "object",
                         center_of_mass: Sequence[float] = (0.0, 0.0, 0.0),
-                        stamp: Stamp = None) -> ObjectViews:
+                        stamp: Stamp = None, difficulty: str = "") -> ObjectViews:
     """An ObjectViews message; `views` is (6, rows, columns) in VIEW_NAMES order, metres, or
     None for an entry without views; `center_of_mass` of the scaled instance, canonical frame;
-    the view images carry `stamp`."""
+    the view images carry `stamp`; `difficulty` one of DIFFICULTIES."""
     msg = ObjectViews()
+    msg.difficulty = checked_difficulty(difficulty)
     com = [float(v) for v in center_of_mass]
     if len(com) != 3 or not all(math.isfinite(v) for v in com):
         raise MessageValidationError(f"center_of_mass must be 3 finite numbers, got {list(center_of_mass)}")
@@ -74,6 +84,7 @@ def msg_to_object_views(msg: ObjectViews) -> dict[str, Any]:
         "size": np.array(_extents((msg.size.x, msg.size.y, msg.size.z))),
         "center_of_mass": np.array([msg.center_of_mass.x, msg.center_of_mass.y, msg.center_of_mass.z]),
         "views": np.stack(views),
+        "difficulty": checked_difficulty(msg.difficulty, msg.object_id),
     }
 
 

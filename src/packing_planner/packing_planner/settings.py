@@ -71,6 +71,7 @@ class HeuristicConfig:
     bestfit_late_fill: float = 0.5  # mean box height over box height from which bestfit_late_candidates apply
     bestfit_volume_exponent: float = 1.0  # bestfit: voids per unit of volume**p (1: the ratio; 0: absolute voids)
     bestfit_checks: int = 5  # bestfit-check tries this many best-scored objects' HM placements in the simulator
+    manager_volume_bias: float = 0.0  # sp: added to the network's score per e-fold of a candidate's volume
 
 
 @dataclass(frozen=True)
@@ -89,6 +90,8 @@ class PackingConfig(SceneConfig):
             raise ConfigError(f"top_k={self.top_k} must be at least 1 (the candidates the manager chooses from)")
         if self.top_k_irregular < 0:
             raise ConfigError(f"top_k_irregular={self.top_k_irregular} must be 0 (off) or a candidate count")
+        if not math.isfinite(self.heuristics.manager_volume_bias):
+            raise ConfigError(f"heuristics.manager_volume_bias={self.heuristics.manager_volume_bias} must be finite")
 
 
 def config_from_dict(values: Mapping[str, Any]) -> PackingConfig:

@@ -2,8 +2,10 @@
 
 The top-K remaining objects by bounding-box volume (config.top_k) are scored
 from their planes (manager_inputs: the box, their six views, their fit maps);
-they are ranked by score, the other remaining objects follow in bounding-box
-order (the episode packs the first ranked object that has a legal placement).
+they are ranked by score (plus heuristics.manager_volume_bias times the log of
+each one's volume, 0 by default: config/volume_bias.yaml trades objects for
+packed volume), the other remaining objects follow in bounding-box order (the
+episode packs the first ranked object that has a legal placement).
 Inference as for the worker: torch.inference_mode, bf16 autocast with
 channels_last where the CPU has bf16, fp32 otherwise or with PACKING_FP32=1.
 """
@@ -99,6 +101,9 @@ class LearnedSequence:
     def rank(self, state: PackingState) -> list[ObjectInstance]:
         slots = list(state.candidates)
         scores = self.score(state.box_heightmap, [(c.instance, c.views) for c in slots])
+        bias = self._config.heuristics.manager_volume_bias
+        if bias:
+            scores = scores + bias * np.log([c.instance.volume for c in slots])
         best = [slots[k].instance for k in np.argsort(-scores, kind="stable")]
         chosen = {obj.instance_id for obj in best}
         return best + [obj for obj in top_k_by_bbox(state.remaining, None) if obj.instance_id not in chosen]

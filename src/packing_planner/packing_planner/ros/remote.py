@@ -24,7 +24,8 @@ import numpy as np
 from packing_msgs.msg import ObjectViews, Placement
 from packing_msgs.srv import ApplyPlacement, PlanPlacement
 
-from packing_msgs_py import MessageValidationError, heightmap_to_image, image_to_heightmap, msg_to_pose, pose_to_msg
+from packing_msgs_py import (MessageValidationError, checked_difficulty, heightmap_to_image, image_to_heightmap,
+                             msg_to_pose, pose_to_msg)
 from packing_sim.object_model import ObjectInstance, ObjectModel
 from packing_sim.pose_math import rotation_angle_between
 from packing_sim.simulator import PlacementOutcome, SimulationError
@@ -161,8 +162,9 @@ class ServiceCaller:
 def catalog_instance(msg: ObjectViews) -> ObjectInstance:
     """The ObjectInstance an ObjectViews message describes (no collision file: sim_node owns physics).
 
-    The model's shape measures the catalog does not carry (convexity, difficulty)
-    are NaN and "unknown"; sequence and placement policies do not read them.
+    The catalog's difficulty (the pool's shape rule, which the manager's K reads)
+    is kept, "unknown" where it is ""; the convexity it does not carry is NaN
+    (no policy reads it).
     """
     scale = _positive(msg.scale, "scale")
     volume = _positive(msg.volume, "volume")
@@ -185,7 +187,7 @@ def catalog_instance(msg: ObjectViews) -> ObjectInstance:
         convexity=math.nan,
         thinness=float(extents.min() / extents.max()),
         watertight=False,
-        difficulty="unknown",
+        difficulty=checked_difficulty(msg.difficulty, msg.object_id) or "unknown",
     )
     return ObjectInstance(int(msg.object_id), model, scale)
 
@@ -194,7 +196,7 @@ def without_views(msg: ObjectViews) -> ObjectViews:
     """A copy of a catalog entry without its views (the worker reads the mesh, not the views)."""
     return ObjectViews(
         object_id=msg.object_id, name=msg.name, mesh_path=msg.mesh_path, scale=msg.scale, volume=msg.volume,
-        size=msg.size, center_of_mass=msg.center_of_mass,
+        size=msg.size, center_of_mass=msg.center_of_mass, difficulty=msg.difficulty,
     )
 
 
