@@ -202,6 +202,33 @@ def test_the_volume_bias_moves_larger_objects_up_the_learned_order(labelled, tin
     assert [o.volume for o in ranked] == sorted(o.volume for o in slots)
 
 
+def test_select_object_plans_with_the_views_a_request_sent_without_reading_the_meshes(labelled, tiny_checkpoint):
+    import dataclasses
+
+    pytest.importorskip("packing_msgs", reason="packing_msgs is not built; run scripts/build_interfaces.sh .venv")
+    from packing_sim.object_model import ObjectInstance
+    from packing_planner.learning.learned_sequence import LearnedSequence, load_manager
+    from packing_planner.policies.state import ObjectViewCache
+    from packing_planner.ros.manager_node import PlanRequestError, select_object
+
+    models, _, _ = labelled
+    policy = LearnedSequence(CONFIG, load_manager(tiny_checkpoint))
+    objects = [ObjectInstance(i, model, 1.0) for i, model in enumerate(models)]
+    box = np.zeros(CONFIG.box.shape, np.float32)
+    box[:40] = 0.06
+    chosen, _ = select_object(policy, "sp", box, objects, CONFIG)  # views computed from the meshes
+    cache = ObjectViewCache(CONFIG.box.pixel_size)
+    sent = {o.instance_id: cache.views(o) for o in objects}
+    unreadable = [ObjectInstance(o.instance_id, dataclasses.replace(o.model, mesh_path="/nonexistent/x.obj"), 1.0)
+                  for o in objects]
+    again, _ = select_object(LearnedSequence(CONFIG, load_manager(tiny_checkpoint)), "sp", box, unreadable, CONFIG,
+                             sent)
+    assert again.instance_id == chosen.instance_id
+    sent[0] = sent[0][:, :-3, :-3]  # views at another pixel size
+    with pytest.raises(PlanRequestError, match=r"object 0: its views are \(6, .*needs \(6, "):
+        select_object(policy, "sp", box, unreadable, CONFIG, sent)
+
+
 def test_bad_manager_checkpoints_are_refused_naming_the_file(tiny_checkpoint, tmp_path, monkeypatch):
     from conftest import check_checkpoint_rules
     from packing_planner.learning.learned_sequence import load_manager

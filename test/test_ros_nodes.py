@@ -369,6 +369,22 @@ def test_select_object_rejects_a_malformed_heightmap_and_answers_the_next_reques
     assert good.score == pytest.approx(max(volumes))
 
 
+def test_select_object_checks_the_views_it_is_sent_and_answers_the_next_request(suite):
+    from packing_msgs_py import msg_to_object_views
+
+    candidates = suite.reset(suite.mesh_paths).catalog.objects
+    first = candidates[0]
+    views = msg_to_object_views(first)["views"]
+    first.views = [heightmap_to_image(view[:-2, :-2], "object") for view in views]  # another pixel size
+    bad = suite.call(SelectObject, "/packing/select_object", SelectObject.Request(box_heightmap=box_image(),
+                                                                                   candidates=candidates))
+    assert not bad.success and f"object {first.object_id}: its views are" in bad.message, bad.message
+    first.views = []  # left empty: computed from the mesh where a policy needs them
+    good = suite.call(SelectObject, "/packing/select_object", SelectObject.Request(box_heightmap=box_image(),
+                                                                                    candidates=candidates))
+    assert good.success, good.message
+
+
 PLAN_PROBLEMS = {
     "unknown object name": (dict(object_names=["ycb/999_teapot"]), "ycb/999_teapot"),
     "empty set": (dict(object_set="easy", items=3), "'easy' object set is empty"),

@@ -15,7 +15,7 @@ from typing import TYPE_CHECKING, Iterable, Mapping, Sequence
 import numpy as np
 
 from packing_sim.object_model import ObjectInstance
-from packing_sim.object_views import square_principal_views
+from packing_sim.object_views import grid_cells, square_principal_views
 
 if TYPE_CHECKING:
     from packing_planner.geometry.object_heightmaps import OrientedHeightmaps
@@ -40,17 +40,36 @@ def candidate_count(remaining: Sequence[ObjectInstance], top_k: int | None, top_
 
 
 class ObjectViewCache:
-    """Six principal views per object instance, computed on first request and kept (one cache per episode)."""
+    """Six principal views per object instance, computed on first request and kept (one cache per episode).
 
-    def __init__(self, pixel_size: float) -> None:
+    `known` views (by instance id; a SelectObject request's, as sim_node's
+    catalog sends them) are used as given, after a check of their layout.
+    """
+
+    def __init__(self, pixel_size: float, known: Mapping[int, tuple[ObjectInstance, np.ndarray]] | None = None) -> None:
         self.pixel_size = pixel_size  # m, the box heightmap's
         self._views: dict[int, np.ndarray] = {}
+        for instance, views in (known or {}).values():
+            self._views[instance.instance_id] = checked_views(instance, views, pixel_size)
 
     def views(self, instance: ObjectInstance) -> np.ndarray:
         """float32 (6, n, n) metres in PRINCIPAL_VIEW_NAMES order, n pixels just covering the largest extent."""
         if instance.instance_id not in self._views:
             self._views[instance.instance_id] = square_principal_views(instance.scaled_mesh(), self.pixel_size)
         return self._views[instance.instance_id]
+
+
+def checked_views(instance: ObjectInstance, views: np.ndarray, pixel_size: float) -> np.ndarray:
+    """`views` as float32 if they are six finite, non-negative square views of the instance at `pixel_size`."""
+    views = np.asarray(views, dtype=np.float32)
+    side = grid_cells(float(np.max(instance.extents)), pixel_size)
+    if views.ndim != 3 or views.shape[0] != 6 or views.shape[1] != views.shape[2] or abs(views.shape[1] - side) > 1:
+        raise ValueError(f"object {instance.instance_id}: its views are {views.shape}; an object of largest extent "
+                         f"{np.max(instance.extents):.4f} m needs (6, {side}, {side}) at the box's "
+                         f"{pixel_size * 1000:g} mm pixels (as sim_node's catalog sends them)")
+    if not np.all(np.isfinite(views)) or np.any(views < 0):
+        raise ValueError(f"object {instance.instance_id}: its views must be finite depths >= 0 m")
+    return views
 
 
 @dataclass(frozen=True)

@@ -41,7 +41,7 @@ import os
 import threading
 import time
 import uuid
-from typing import Callable, Sequence
+from typing import Callable, Mapping, Sequence
 
 import numpy as np
 from geometry_msgs.msg import Point
@@ -57,6 +57,7 @@ from visualization_msgs.msg import Marker, MarkerArray
 from packing_msgs_py import (
     MessageValidationError,
     image_to_heightmap,
+    msg_to_object_views,
     placement_to_msg,
     placements_to_array,
     plan_to_response,
@@ -145,11 +146,20 @@ def set_name_of(spec: CaseSpec) -> str:
 
 def select_object(
     policy: SequencePolicy, policy_name: str, box_heightmap: np.ndarray, candidates: Sequence[ObjectInstance],
-    config: PackingConfig,
+    config: PackingConfig, views: Mapping[int, np.ndarray] | None = None,
 ) -> tuple[ObjectInstance, float]:
-    """The policy's first choice among the episode's top-K candidates, and its score (m^3; 0 if it has none)."""
+    """The policy's first choice among the episode's top-K candidates, and its score (m^3; 0 if it has none).
+
+    `views` (by instance id) are the candidates' principal views as the request sent them; a learned
+    policy computes those of the others from their meshes.
+    """
     largest = top_k_by_bbox(candidates, candidate_count(candidates, config.top_k, config.top_k_irregular))
-    state = PackingState(box_heightmap, tuple(largest), 0.0, (), len(largest), ObjectViewCache(config.box.pixel_size))
+    sent = {o.instance_id: (o, views[o.instance_id]) for o in largest if o.instance_id in (views or {})}
+    try:
+        cache = ObjectViewCache(config.box.pixel_size, sent)
+    except ValueError as err:
+        raise PlanRequestError(str(err)) from err
+    state = PackingState(box_heightmap, tuple(largest), 0.0, (), len(largest), cache)
     chosen = policy.rank(state)[0]
     score = SEQUENCE_SCORES.get(policy_name)
     return chosen, float(score(chosen)) if score else 0.0
@@ -262,7 +272,10 @@ class ManagerNode(Node):
         ids = [c.instance_id for c in candidates]
         if len(set(ids)) != len(ids):
             raise PlanRequestError(f"candidate object ids must be unique, got {ids}")
-        chosen, score = select_object(self.sequence_policy, self.sequence_name, box_heightmap, candidates, self.config)
+        views = {c.instance_id: msg_to_object_views(msg)["views"] for c, msg in zip(candidates, request.candidates)
+                 if msg.views}
+        chosen, score = select_object(self.sequence_policy, self.sequence_name, box_heightmap, candidates,
+                                      self.config, views)
         response.success = True
         response.object_id = chosen.instance_id
         response.score = score
