@@ -110,7 +110,7 @@ def object_views_message(
     return object_views_to_msg(
         instance.instance_id, instance.model.name, instance.model.mesh_path, instance.scale, instance.volume,
         instance.extents, views, center_of_mass=instance.center_of_mass, stamp=stamp,
-        difficulty=instance.model.difficulty,
+        difficulty=instance.model.difficulty if instance.model.difficulty in ("easy", "hard") else "",
     )
 
 
