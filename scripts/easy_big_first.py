@@ -5,44 +5,38 @@ Usage: easy_big_first.py FIRST LAST TAU[,TAU...] [late|early]  (easy training ca
 easy_leftovers.py)
 """
 import sys
-from dataclasses import replace
+
 import numpy as np
-from packing_msgs_py.plan import PackingPlan
-from packing_planner.evaluation import benchmark
+
 from packing_planner.evaluation.cases import load_set, prepare_case
-from packing_planner.evaluation.episode import PolicyPlacer, policy_geometry, run_episode
-from packing_planner.policies.methods import make_method
 from packing_planner.settings import load_config
+
+from wrapped_episode import episode, start
+
 
 class BigFirst:
     """Largest volume first past (late) or below (early) a fill of tau of the box height, else the inner order."""
 
     def __init__(self, inner, tau, height, early):
         self.inner, self.tau, self.height, self.early, self.name = inner, tau, height, early, inner.name
+
     def rank(self, state):
         if (float(np.mean(state.box_heightmap)) < self.tau * self.height) == self.early:
             return sorted(state.remaining, key=lambda o: (-o.volume, o.instance_id))
         return self.inner.rank(state)
 
-config = load_config(None)
-benchmark._init_worker(config)
-_, models = load_set(config, "easy", progress=False)
-taus = [float(t) for t in sys.argv[3].split(",")]
-early = len(sys.argv) > 4 and sys.argv[4] == "early"
-for index in range(int(sys.argv[1]), int(sys.argv[2])):
-    case = prepare_case(config, models, 50, 700000 + index, split="train", progress=False)
-    for tau in taus:
-        manager, worker = benchmark.method_checkpoints("sp-pp", None, None)
-        sequence, policy = make_method("sp-pp", config, seed=index, sequence_checkpoint=manager,
-                                       placement_checkpoint=worker)
-        sequence = BigFirst(sequence, tau, config.box.height, early)
-        maps, _ = benchmark._heightmaps_of(benchmark.Unit(0, index, "sp-pp"), case, policy_geometry(policy, config))
-        fresh = {key: [replace(o) for o in oriented] for key, oriented in maps.items()}
-        plan = PackingPlan(method="sp-pp", set_name="easy", seed=index, items=len(case))
-        simulator = benchmark._worker["simulator"]
-        simulator.reset()
-        run_episode(case, sequence, PolicyPlacer(policy, fresh, config.box.pixel_size, trials=simulator),
-                    simulator, config, plan)
-        m = plan.metrics
-        print(f"seed {index} tau {tau} packed {m.packed:2d} C {m.compactness:.3f} P {m.pyramidality:.3f} "
-              f"S {m.stability:.3f} J {m.objective:.3f} lat {m.latency_s:.2f}", flush=True)
+
+if __name__ == "__main__":
+    config = load_config(None)
+    start(config)
+    _, models = load_set(config, "easy", progress=False)
+    taus = [float(t) for t in sys.argv[3].split(",")]
+    early = len(sys.argv) > 4 and sys.argv[4] == "early"
+    for index in range(int(sys.argv[1]), int(sys.argv[2])):
+        case = prepare_case(config, models, 50, 700000 + index, split="train", progress=False)
+        for tau in taus:
+            plan = episode(config, case, "sp-pp", index,
+                           wrap=lambda inner: BigFirst(inner, tau, config.box.height, early))
+            m = plan.metrics
+            print(f"seed {index} tau {tau} packed {m.packed:2d} C {m.compactness:.3f} P {m.pyramidality:.3f} "
+                  f"S {m.stability:.3f} J {m.objective:.3f} lat {m.latency_s:.2f}", flush=True)

@@ -3,37 +3,25 @@
 Usage: easy_leftovers.py FIRST LAST  (training-stream cases FIRST..LAST-1; the training seeds 700000 + i)
 """
 import sys
-from dataclasses import replace
 
-from packing_msgs_py.plan import PackingPlan
-from packing_planner.evaluation import benchmark
 from packing_planner.evaluation.cases import load_set, prepare_case
-from packing_planner.evaluation.episode import PolicyPlacer, policy_geometry, run_episode
-from packing_planner.policies.methods import make_method
 from packing_planner.settings import load_config
+
+from wrapped_episode import episode, start
 
 METHODS = ("volume+hm", "sp-pp")
 
 
 def main(first: int, last: int) -> None:
     config = load_config(None)
-    benchmark._init_worker(config)
+    start(config)
     _, models = load_set(config, "easy", progress=False)
     area = config.box.length * config.box.width
     for index in range(first, last):
         case = prepare_case(config, models, 50, 700000 + index, split="train", progress=False)
         volume = {i.instance_id: i.volume for i in case}
         for method in METHODS:
-            manager, worker = benchmark.method_checkpoints(method, None, None)
-            sequence, policy = make_method(method, config, seed=index, sequence_checkpoint=manager,
-                                           placement_checkpoint=worker)
-            maps, _ = benchmark._heightmaps_of(benchmark.Unit(0, index, method), case, policy_geometry(policy, config))
-            fresh = {key: [replace(o) for o in oriented] for key, oriented in maps.items()}
-            plan = PackingPlan(method=method, set_name="easy", seed=index, items=len(case))
-            simulator = benchmark._worker["simulator"]
-            simulator.reset()
-            run_episode(case, sequence, PolicyPlacer(policy, fresh, config.box.pixel_size, trials=simulator),
-                        simulator, config, plan)
+            plan = episode(config, case, method, index)
             m = plan.metrics
             packed = {p.object_id for p in plan.placements}
             packed_volume = sum(volume[i] for i in packed)

@@ -9,7 +9,7 @@ torch = pytest.importorskip("torch")
 
 from packing_planner.learning.labelling import run_labelling  # noqa: E402
 from packing_planner.learning.manager_data import LabelledSequenceStates, teacher_target  # noqa: E402
-from packing_planner.learning.manager_net import ManagerNet  # noqa: E402
+from packing_planner.learning.manager_net import ManagerNet, folded  # noqa: E402
 from packing_planner.learning.manager_training import CHECKPOINT_NAME, TrainManagerConfig, train_manager  # noqa: E402
 from packing_planner.learning.label_shards import shard_paths  # noqa: E402
 from packing_planner.settings import HeuristicConfig, PackingConfig  # noqa: E402
@@ -25,6 +25,21 @@ def labelled(tmp_path_factory):
     summary = run_labelling(CONFIG, models, "all", cases=3, items=6, seed=0, teacher="bestfit+hm", out=labels,
                             workers=1, progress=False)
     return models, labels, summary
+
+
+def test_the_folded_manager_scores_as_the_trained_one():
+    torch.manual_seed(0)
+    net = ManagerNet(9, width=4, fit_channels=(7, 8))
+    net.train()
+    for _ in range(3):  # batch norm statistics away from their initial 0 / 1
+        net(torch.rand(2, 3, 9, 20, 20) * 2, torch.rand(2, 3), torch.ones(2, 3, dtype=torch.bool))
+    net.eval()
+    planes, rank = torch.rand(1, 5, 9, 20, 20), torch.rand(1, 5)
+    valid = torch.tensor([[True, True, False, True, True]])
+    with torch.inference_mode():
+        expected, got = net(planes, rank, valid), folded(net)(planes, rank, valid)
+    assert not any(isinstance(m, torch.nn.BatchNorm2d) for m in folded(net).modules())
+    assert torch.isinf(got[0, 2]) and torch.allclose(got[valid], expected[valid], atol=1e-5, rtol=1e-5)
 
 
 def test_manager_labels_hold_the_top_k_slots_and_the_teachers_scores(labelled):

@@ -7,7 +7,8 @@ each one's volume, 0 by default: config/volume_bias.yaml trades objects for
 packed volume), the other remaining objects follow in bounding-box order (the
 episode packs the first ranked object that has a legal placement).
 Inference as for the worker: torch.inference_mode, bf16 autocast with
-channels_last where the CPU has bf16, fp32 otherwise or with PACKING_FP32=1.
+channels_last where the CPU has bf16, fp32 otherwise or with PACKING_FP32=1
+(then with the batch norms folded into the convolutions: manager_net.folded).
 """
 from __future__ import annotations
 
@@ -23,7 +24,7 @@ from packing_sim.object_model import ObjectInstance
 from packing_planner.learning.manager_data import slot_ranks
 from packing_planner.learning.manager_inputs import (CHANNELS, FIT_CHANNELS, FitShape, assemble, fit_shapes,
                                                      state_planes, view_planes)
-from packing_planner.learning.manager_net import ManagerNet
+from packing_planner.learning.manager_net import ManagerNet, folded
 from packing_planner.learning.placement_net import bf16_supported
 from packing_planner.learning.training_io import factor_at, read_checkpoint
 from packing_planner.policies.methods import SEQUENCES, CheckpointError
@@ -94,6 +95,8 @@ class LearnedSequence:
     def __init__(self, config: PackingConfig, manager: LoadedManager) -> None:
         self._config = config
         self.manager = manager
+        # fp32: batch norms folded into a copy, made per policy (a training run builds one per episode)
+        self._net = manager.net if manager.bf16 or manager.net.training else folded(manager.net)
         # instance id -> (the views they were computed from, its view planes, its fit shapes): fixed for an
         # episode; a policy kept across episodes (manager_node) sees new objects under the same ids
         self._objects: dict[int, tuple[np.ndarray, np.ndarray, tuple[FitShape, FitShape]]] = {}
@@ -125,7 +128,7 @@ class LearnedSequence:
         rank = torch.from_numpy(slot_ranks(len(slots), self._config.top_k)[None])
         valid = torch.ones((1, len(slots)), dtype=torch.bool)
         with torch.inference_mode(), torch.autocast("cpu", dtype=torch.bfloat16, enabled=self.manager.bf16):
-            scores = self.manager.net(tensor, rank, valid)
+            scores = self._net(tensor, rank, valid)
         return scores.float().numpy()[0]
 
 

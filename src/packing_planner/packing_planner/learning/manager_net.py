@@ -13,11 +13,13 @@ Empty slots score -inf.
 """
 from __future__ import annotations
 
+import copy
 from typing import Sequence
 
 import torch
 from torch import nn
 from torch.nn import functional as F
+from torch.nn.utils.fusion import fuse_conv_bn_eval
 
 
 class _BasicBlock(nn.Module):
@@ -70,3 +72,18 @@ class ManagerNet(nn.Module):
         out = torch.full((batch, slots), -torch.inf, dtype=scores.dtype, device=scores.device)
         out[valid] = scores
         return out
+
+
+def folded(net: ManagerNet) -> ManagerNet:
+    """A copy for fp32 inference: each batch norm folded into its convolution (eval statistics), channels_last.
+
+    The same scores up to float rounding, about a quarter faster on an AVX2 CPU (README, "Kernel timings").
+    """
+    out = copy.deepcopy(net).eval()
+    out.stem[0], out.stem[1] = fuse_conv_bn_eval(out.stem[0], out.stem[1]), nn.Identity()
+    for block in out.encoder:
+        block.conv1, block.bn1 = fuse_conv_bn_eval(block.conv1, block.bn1), nn.Identity()
+        block.conv2, block.bn2 = fuse_conv_bn_eval(block.conv2, block.bn2), nn.Identity()
+        if isinstance(block.shortcut, nn.Sequential):
+            block.shortcut = fuse_conv_bn_eval(block.shortcut[0], block.shortcut[1])
+    return out.to(memory_format=torch.channels_last)
