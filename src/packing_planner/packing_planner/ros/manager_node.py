@@ -144,6 +144,11 @@ def set_name_of(spec: CaseSpec) -> str:
     return "meshes" if spec.mesh_paths else spec.object_set
 
 
+def considered_candidates(candidates: Sequence[ObjectInstance], config: PackingConfig) -> list[ObjectInstance]:
+    """The candidates a select_object request chooses among: the episode's top-K by bounding box."""
+    return top_k_by_bbox(candidates, candidate_count(candidates, config.top_k, config.top_k_irregular))
+
+
 def select_object(
     policy: SequencePolicy, policy_name: str, box_heightmap: np.ndarray, candidates: Sequence[ObjectInstance],
     config: PackingConfig, views: Mapping[int, np.ndarray] | None = None,
@@ -153,7 +158,7 @@ def select_object(
     `views` (by instance id) are the candidates' principal views as the request sent them; a learned
     policy computes those of the others from their meshes.
     """
-    largest = top_k_by_bbox(candidates, candidate_count(candidates, config.top_k, config.top_k_irregular))
+    largest = considered_candidates(candidates, config)
     sent = {o.instance_id: (o, views[o.instance_id]) for o in largest if o.instance_id in (views or {})}
     try:
         cache = ObjectViewCache(config.box.pixel_size, sent)
@@ -272,8 +277,9 @@ class ManagerNode(Node):
         ids = [c.instance_id for c in candidates]
         if len(set(ids)) != len(ids):
             raise PlanRequestError(f"candidate object ids must be unique, got {ids}")
+        considered = {o.instance_id for o in considered_candidates(candidates, self.config)}
         views = {c.instance_id: msg_to_object_views(msg)["views"] for c, msg in zip(candidates, request.candidates)
-                 if msg.views}
+                 if msg.views and c.instance_id in considered}  # the others' views are never read
         chosen, score = select_object(self.sequence_policy, self.sequence_name, box_heightmap, candidates,
                                       self.config, views)
         response.success = True
