@@ -25,6 +25,7 @@ from packing_planner.geometry.landing import (
     landing_height_map,
     landing_height_maps,
     legal_mask,
+    may_be_legal,
     over_lid,
     placement_pose,
 )
@@ -104,6 +105,26 @@ def test_landing_equals_eq1_exactly_on_random_scenes(scene):
     assert landing.dtype == np.float32 and landing.shape == box_heightmap.shape
     np.testing.assert_array_equal(landing, reference_landing(box_heightmap, bottom))
     assert np.all(landing[np.isfinite(landing)] >= 0.0)
+
+
+@settings(max_examples=300, deadline=None, derandomize=True)
+@given(scenes(), st.floats(0.0, 0.3))
+def test_the_quick_legality_test_never_drops_a_legal_position(scene, object_height):
+    box_heightmap, bottom = scene
+    legal = legal_mask(landing_height_map(box_heightmap, bottom), object_height, 0.3).any()
+    if not may_be_legal(box_heightmap, bottom, object_height, 0.3):
+        assert not legal
+
+
+def test_the_quick_legality_test_rejects_a_full_box_and_passes_an_empty_one():
+    bottom = np.zeros((5, 4), np.float32)
+    bottom[0, 0] = np.inf
+    full = np.full((40, 40), 0.25, np.float32)
+    full[10, 10] = 0.0  # one low pixel the object cannot sit in alone
+    assert not may_be_legal(full, bottom, 0.1, 0.3)
+    assert not legal_mask(landing_height_map(full, bottom), 0.1, 0.3).any()
+    assert may_be_legal(np.zeros((40, 40), np.float32), bottom, 0.1, 0.3)
+    assert not may_be_legal(np.zeros((3, 3), np.float32), bottom, 0.1, 0.3)  # wider than the box
 
 
 def plateau_bottom(rng: np.random.Generator) -> np.ndarray:

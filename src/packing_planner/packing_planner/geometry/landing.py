@@ -73,6 +73,31 @@ def landing_height_map(box_heightmap: np.ndarray, bottom: np.ndarray | BottomLev
     return landing
 
 
+def may_be_legal(box_heightmap: np.ndarray, bottom: np.ndarray, object_height: float, box_height: float,
+                 samples: int = 5) -> bool:
+    """False only where no position is legal (see legal_mask): a quick test before the landing-height map.
+
+    Eq. 1 is a maximum over every footprint pixel; over a few of them (a samples x samples grid of the
+    footprint's bounding box and its lowest pixel), less 1e-6 m, it is a lower bound of the landing
+    height. Where that bound already puts the top over the lid at every position inside the walls, the
+    exact map would too, so the answer is exact: False never drops a legal position.
+    """
+    box_heightmap = np.asarray(box_heightmap, dtype=np.float32)
+    bottom = np.asarray(bottom, dtype=np.float32)
+    foot_rows, foot_cols = bottom.shape
+    valid_rows, valid_cols = box_heightmap.shape[0] - foot_rows + 1, box_heightmap.shape[1] - foot_cols + 1
+    if valid_rows <= 0 or valid_cols <= 0:
+        return False
+    rows = np.unique(np.linspace(0, foot_rows - 1, samples).round().astype(int))
+    cols = np.unique(np.linspace(0, foot_cols - 1, samples).round().astype(int))
+    picks = {(int(r), int(c)) for r in rows for c in cols if np.isfinite(bottom[r, c])}
+    picks.add(tuple(int(v) for v in np.unravel_index(np.argmin(bottom), bottom.shape)))
+    bound = np.full((valid_rows, valid_cols), -np.inf, dtype=np.float32)
+    for r, c in picks:
+        np.maximum(bound, box_heightmap[r : r + valid_rows, c : c + valid_cols] - bottom[r, c], out=bound)
+    return bool(legal_mask(bound - np.float32(1e-6), object_height, box_height).any())
+
+
 @lru_cache(maxsize=1)
 def _threads() -> ThreadPoolExecutor:
     cores = len(os.sched_getaffinity(0)) if hasattr(os, "sched_getaffinity") else os.cpu_count() or 1

@@ -15,7 +15,7 @@ import cv2
 import numpy as np
 
 from packing_planner.geometry.box_heightmap import downsample_max
-from packing_planner.geometry.landing import landing_height_map, landing_height_maps, legal_mask
+from packing_planner.geometry.landing import landing_height_map, landing_height_maps, legal_mask, may_be_legal
 from packing_planner.geometry.object_heightmaps import OrientedHeightmaps
 from packing_planner.policies.base import PlacementCandidates
 
@@ -115,6 +115,8 @@ def hm_candidates(
     parts = []
     for index, (oriented, coarse) in enumerate(zip(heightmaps, pooled)):
         top, bottom = coarse.top, coarse.bottom
+        if not may_be_legal(coarse_box, bottom, oriented.height, box_height):
+            continue  # over the lid everywhere: no landing map needed
         landing = landing_height_map(coarse_box, coarse.levels)  # small maps: threads would cost more
         legal = legal_mask(landing, oriented.height, box_height)
         if not legal.any():
