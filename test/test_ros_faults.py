@@ -79,11 +79,14 @@ def catalog_entry(suite, scale: float) -> ObjectViews:
 
 
 def worker_answers(suite) -> bool:
-    """Whether worker_node answers a placement request within 2 s."""
+    """Whether worker_node answers a placement request within 2 s; a try that fails drops the client, so
+    the next one discovers the service afresh (once, in a clean-clone CI run, one client kept across the
+    restart got no answer for 60 s; four reruns passed)."""
     request = PlanPlacement.Request(box_heightmap=heightmap_to_image(np.zeros(BOX_SHAPE, np.float32)))
     try:
         return not suite.call(PlanPlacement, "/packing/plan_placement", request, timeout=2.0).success
     except RosCliError:
+        suite.session.drop_client("/packing/plan_placement")
         return False
 
 

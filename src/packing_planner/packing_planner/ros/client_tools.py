@@ -84,6 +84,13 @@ class ClientSession:
             self._clients[service_name] = self.node.create_client(service_type, service_name)
         return self._clients[service_name]
 
+    def drop_client(self, service_name: str) -> None:
+        """Destroy the session's client of a service (the next call makes and discovers a new one); in the
+        spin thread, which may be waiting on the client's handle."""
+        client = self._clients.pop(service_name, None)
+        if client is not None:
+            self.in_spin_thread(lambda: self.node.destroy_client(client))
+
     def wait_for_service(self, service_type: Any, service_name: str, timeout: float) -> float:
         """Seconds until the service was discovered; RosCliError after `timeout` s."""
         client = self.client(service_type, service_name)
