@@ -15,6 +15,7 @@ import numpy as np
 from packing_planner.evaluation.cases import load_set, prepare_case
 from packing_planner.geometry.box_heightmap import downsample_max, place_on_heightmap
 from packing_planner.geometry.landing import landing_height_map, legal_mask
+from packing_planner.policies.placement import hm_factor
 from packing_planner.settings import load_config
 
 from wrapped_episode import episode, start
@@ -32,13 +33,14 @@ class Reserve:
 
     def __init__(self, inner, config, reserve):
         self.inner, self.config, self.reserve, self.name = inner, config, reserve, inner.name
-        self.factor = config.box.resolution // config.heuristics.hm_resolution
+        self.factor = hm_factor(config.box, config.heuristics.hm_resolution)
         self.no_room = set()  # ids that fit nowhere any more (heights only grow)
 
     def rank_with_trials(self, state, trials, placer):  # in-process only: given the episode's placements
         ranked = self.inner.rank(state)
         maps, box = state.heightmaps, self.config.box
-        first = next((obj for obj in ranked if placer.decide(state.box_heightmap, obj) is not None), None)
+        first, decision = next(((obj, d) for obj in ranked if (d := placer.decide(state.box_heightmap, obj))),
+                               (None, None))
         if first is None:
             return ranked
         reserved = []
@@ -50,7 +52,6 @@ class Reserve:
                 reserved.append(obj)
             else:
                 self.no_room.add(obj.instance_id)
-        decision = placer.decide(state.box_heightmap, first)
         oriented = next(o for o in maps[first.instance_id] if o.orientation.index == decision.orientation_index)
         after = place_on_heightmap(state.box_heightmap, oriented, decision.action.row, decision.action.col,
                                    decision.top_height - oriented.height)

@@ -44,6 +44,7 @@ from rclpy.qos import DurabilityPolicy, QoSProfile, ReliabilityPolicy
 from sensor_msgs.msg import Image
 
 from packing_msgs_py import (
+    DIFFICULTIES,
     MessageValidationError,
     catalog_to_msg,
     heightmap_to_image,
@@ -110,7 +111,7 @@ def object_views_message(
     return object_views_to_msg(
         instance.instance_id, instance.model.name, instance.model.mesh_path, instance.scale, instance.volume,
         instance.extents, views, center_of_mass=instance.center_of_mass, stamp=stamp,
-        difficulty=instance.model.difficulty if instance.model.difficulty in ("easy", "hard") else "",
+        difficulty=instance.model.difficulty if instance.model.difficulty in DIFFICULTIES else "",
     )
 
 
