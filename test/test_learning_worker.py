@@ -63,6 +63,46 @@ def test_the_unet_maps_any_size_to_a_score_map_of_that_size():
         assert net(torch.zeros(3, 5, *size)).shape == (3, *size)
 
 
+@pytest.mark.parametrize("size", [(100, 100), (20, 14), (9, 12)])
+def test_scoring_only_the_candidate_cells_gives_the_whole_maps_scores_there(size):
+    from packing_planner.learning.learned_placement import load_worker
+    from packing_planner.policies.methods import PLACEMENTS
+
+    net = load_worker(PLACEMENTS["pp"].shipped).net  # trained weights: scores of a realistic size
+    generator = torch.Generator().manual_seed(0)
+    planes = torch.rand(3, 5, *size, generator=generator)
+    slot = torch.randint(0, 3, (40,), generator=generator)
+    row = torch.randint(0, size[0], (40,), generator=generator)
+    col = torch.randint(0, size[1], (40,), generator=generator)
+    row[:4], col[:4] = torch.tensor([0, size[0] - 1, 0, size[0] - 1]), torch.tensor([0, 0, size[1] - 1, size[1] - 1])
+    with torch.inference_mode():
+        whole = net(planes)[slot, row, col]
+        cells = net.scores_at(planes, slot, row, col)
+    assert cells.shape == (40,) and whole.abs().max() > 0.1
+    assert torch.allclose(cells, whole, atol=1e-5, rtol=0)  # corners and edges included
+
+
+def test_the_worker_re_ranks_at_most_the_configured_number_of_candidates(labelled, tiny_checkpoint):
+    import dataclasses
+
+    from packing_planner.geometry.object_heightmaps import instance_heightmaps
+    from packing_planner.policies.methods import make_method
+    from packing_sim.config import ConfigError
+    from packing_sim.object_model import ObjectInstance
+
+    models, _ = labelled
+    config = dataclasses.replace(CONFIG, heuristics=dataclasses.replace(CONFIG.heuristics, worker_candidates=3))
+    _, limited = make_method("bbox-pp", config, placement_checkpoint=tiny_checkpoint)
+    _, own = make_method("bbox-pp", CONFIG, placement_checkpoint=tiny_checkpoint)
+    assert limited.worker.candidates == 3 and own.worker.candidates > 3
+    empty = np.zeros(CONFIG.box.shape, np.float32)
+    heightmaps = instance_heightmaps(ObjectInstance(0, models[0], 1.0), CONFIG)
+    assert len(limited.choose(empty, heightmaps).candidates.score) == 3
+    assert len(own.choose(empty, heightmaps).candidates.score) == own.worker.candidates
+    with pytest.raises(ConfigError, match="worker_candidates"):
+        dataclasses.replace(CONFIG, heuristics=dataclasses.replace(CONFIG.heuristics, worker_candidates=-1))
+
+
 def test_tiny_distillation_lowers_the_loss_and_resumes_bit_for_bit(labelled, tmp_path):
     models, labels = labelled
     settings = dict(labels=str(labels), width=4, steps=30, batch_states=4, log_every=10, validation_cases=1,

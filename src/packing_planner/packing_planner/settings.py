@@ -72,6 +72,7 @@ class HeuristicConfig:
     bestfit_volume_exponent: float = 1.0  # bestfit: voids per unit of volume**p (1: the ratio; 0: absolute voids)
     bestfit_checks: int = 5  # bestfit-check tries this many best-scored objects' HM placements in the simulator
     manager_volume_bias: float = 0.0  # sp: added to the network's score per e-fold of a candidate's volume
+    worker_candidates: int = 0  # pp re-ranks at most this many of HM's best candidates (0: as many as it was trained on)
 
 
 @dataclass(frozen=True)
@@ -90,6 +91,9 @@ class PackingConfig(SceneConfig):
             raise ConfigError(f"top_k={self.top_k} must be at least 1 (the candidates the manager chooses from)")
         if self.top_k_irregular < 0:
             raise ConfigError(f"top_k_irregular={self.top_k_irregular} must be 0 (off) or a candidate count")
+        if self.heuristics.worker_candidates < 0:
+            raise ConfigError(f"heuristics.worker_candidates={self.heuristics.worker_candidates} must be 0 (the "
+                              "worker's own count) or the number of HM candidates the worker re-ranks")
         if not math.isfinite(self.heuristics.manager_volume_bias):
             raise ConfigError(f"heuristics.manager_volume_bias={self.heuristics.manager_volume_bias} must be finite")
 

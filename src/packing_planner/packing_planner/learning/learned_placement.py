@@ -139,12 +139,16 @@ class LearnedPlacement(HeightmapMinimization):
         tensor = torch.from_numpy(planes)
         if self.worker.bf16:
             tensor = tensor.to(memory_format=torch.channels_last)
+        cells = torch.tensor([(slot[id(c.heightmaps)], c.row // factor, c.col // factor) for c in choices],
+                             dtype=torch.int64).reshape(-1, 3)
         with torch.inference_mode(), torch.autocast("cpu", dtype=torch.bfloat16, enabled=self.worker.bf16):
-            maps = self.worker.net(tensor).float().numpy()
-        scores = np.array([maps[slot[id(c.heightmaps)], c.row // factor, c.col // factor] for c in choices])
+            scores = self.worker.net.scores_at(tensor, *cells.T).float().numpy()
         return scores + prior_logits(self.worker.rank_prior, len(choices))
 
 
 def build_placement(config: Any, seed: int, worker: LoadedWorker) -> LearnedPlacement:
-    """PolicyKind.build of `pp`."""
+    """PolicyKind.build of `pp` (re-ranking at most heuristics.worker_candidates of HM's candidates where set)."""
+    limit = config.heuristics.worker_candidates
+    if limit:
+        worker = replace(worker, candidates=min(limit, worker.candidates))
     return LearnedPlacement(config.box, config.heuristics, worker)
