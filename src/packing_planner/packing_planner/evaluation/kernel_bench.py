@@ -5,7 +5,9 @@ Rows: heightmaps per object (all orientations), landing-height maps per object
 to the same kernel on one thread and the plain numpy shift-and-max loop it
 replaces, with their ratios; the per-object split of the bottoms by level is
 timed on its own row), one decision of each
-heuristic placement policy on a half-full box, and one settle in PyBullet.
+heuristic placement policy on a half-full box, the shipped worker's U-Net
+scoring HM's candidates there (whole score maps against the candidates'
+windows only), and one settle in PyBullet.
 """
 from __future__ import annotations
 
@@ -70,6 +72,30 @@ def _best_of(fn: Callable[[], object], repeats: int) -> float:
         fn()
         times.append(time.perf_counter() - start)
     return min(times)
+
+
+def _unet_row(config: PackingConfig, box_heightmap: np.ndarray, oriented_sets: list, repeats: int
+              ) -> tuple[str, str]:
+    """The shipped worker's U-Net on its candidates of each bench object: whole maps vs the candidates' windows."""
+    import torch
+
+    _, worker = make_method("bbox-pp", config)
+    whole, windows, orientations = [], [], []
+    with torch.inference_mode(), torch.autocast("cpu", dtype=torch.bfloat16, enabled=worker.worker.bf16):
+        for oriented in oriented_sets:
+            candidates, pooled = worker._candidates(box_heightmap, oriented)
+            count = min(worker.worker.candidates, candidates.score.size)
+            if count == 0:
+                continue
+            choices = [worker._refine(box_heightmap, oriented, pooled, candidates, k) for k in range(count)]
+            planes, cells = worker.network_inputs(box_heightmap, choices)
+            slot, row, col = cells.T
+            whole.append(_best_of(lambda: worker.worker.net(planes)[slot, row, col], repeats))
+            windows.append(_best_of(lambda: worker.worker.net.scores_at(planes, slot, row, col), repeats))
+            orientations.append(len(planes))
+    return (f"U-Net scores of the shipped worker's candidates (mean {np.mean(orientations):.1f} orientations)",
+            f"{1e3 * np.mean(windows):.1f} ms on the candidates' windows, {1e3 * np.mean(whole):.1f} ms "
+            f"on whole maps (x{np.mean(whole) / np.mean(windows):.2f})")
 
 
 def run_kernel_bench(config: PackingConfig, repeats: int = 5) -> str:
@@ -137,6 +163,7 @@ def run_kernel_bench(config: PackingConfig, repeats: int = 5) -> str:
         warm = [_best_of(lambda s=s: policy.choose(box_heightmap.copy(), s), repeats) for s in oriented_sets]
         rows.append((f"{label} (mean per object, half-full box)",
                      f"{1e3 * np.mean(warm):.1f} ms ({1e3 * np.mean(cold):.1f} ms for an object's first)"))
+    rows.append(_unet_row(config, box_heightmap, oriented_sets, repeats))
     rows.append((f"settle one object in PyBullet (median of {len(settles)})", f"{1e3 * statistics.median(settles):.0f} ms"))
 
     width = max(len(r[0]) for r in rows)

@@ -130,20 +130,25 @@ class LearnedPlacement(HeightmapMinimization):
 
     def score(self, box_heightmap: np.ndarray, choices: Sequence[PlacementChoice]) -> np.ndarray:
         """The U-Net's score of each candidate placement."""
+        planes, cells = self.network_inputs(box_heightmap, choices)
+        with torch.inference_mode(), torch.autocast("cpu", dtype=torch.bfloat16, enabled=self.worker.bf16):
+            scores = self.worker.net.scores_at(planes, *cells.T).float().numpy()
+        return scores + prior_logits(self.worker.rank_prior, len(choices))
+
+    def network_inputs(self, box_heightmap: np.ndarray, choices: Sequence[PlacementChoice]
+                       ) -> tuple[torch.Tensor, torch.Tensor]:
+        """The planes of the candidates' orientations (N, channels, H, W) and each candidate's (plane, row, col)."""
         factor = self.worker.factor_at(self._box.resolution)
         orientations = list({id(c.heightmaps): c.heightmaps for c in choices}.values())
         slot = {id(o): i for i, o in enumerate(orientations)}
         landings = landing_height_maps(box_heightmap, [o.levels for o in orientations])
-        planes = np.stack([orientation_planes(box_heightmap, o, landing, self._box, factor)
-                           for o, landing in zip(orientations, landings)])
-        tensor = torch.from_numpy(planes)
+        planes = torch.from_numpy(np.stack([orientation_planes(box_heightmap, o, landing, self._box, factor)
+                                            for o, landing in zip(orientations, landings)]))
         if self.worker.bf16:
-            tensor = tensor.to(memory_format=torch.channels_last)
+            planes = planes.to(memory_format=torch.channels_last)
         cells = torch.tensor([(slot[id(c.heightmaps)], c.row // factor, c.col // factor) for c in choices],
                              dtype=torch.int64).reshape(-1, 3)
-        with torch.inference_mode(), torch.autocast("cpu", dtype=torch.bfloat16, enabled=self.worker.bf16):
-            scores = self.worker.net.scores_at(tensor, *cells.T).float().numpy()
-        return scores + prior_logits(self.worker.rank_prior, len(choices))
+        return planes, cells
 
 
 def build_placement(config: Any, seed: int, worker: LoadedWorker) -> LearnedPlacement:
