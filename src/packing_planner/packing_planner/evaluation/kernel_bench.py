@@ -79,19 +79,19 @@ def _unet_row(config: PackingConfig, box_heightmap: np.ndarray, oriented_sets: l
     """The shipped worker's U-Net on its candidates of each bench object: whole maps vs the candidates' windows."""
     import torch
 
-    _, worker = make_method("bbox-pp", config)
+    _, placer = make_method("bbox-pp", config)
     whole, windows, orientations = [], [], []
-    with torch.inference_mode(), torch.autocast("cpu", dtype=torch.bfloat16, enabled=worker.worker.bf16):
+    with torch.inference_mode(), torch.autocast("cpu", dtype=torch.bfloat16, enabled=placer.worker.bf16):
         for oriented in oriented_sets:
-            candidates, pooled = worker._candidates(box_heightmap, oriented)
-            count = min(worker.worker.candidates, candidates.score.size)
+            candidates, pooled = placer._candidates(box_heightmap, oriented)
+            count = min(placer.worker.candidates, candidates.score.size)
             if count == 0:
                 continue
-            choices = [worker._refine(box_heightmap, oriented, pooled, candidates, k) for k in range(count)]
-            planes, cells = worker.network_inputs(box_heightmap, choices)
+            choices = [placer._refine(box_heightmap, oriented, pooled, candidates, k) for k in range(count)]
+            planes, cells = placer.network_inputs(box_heightmap, choices)
             slot, row, col = cells.T
-            whole.append(_best_of(lambda: worker.worker.net(planes)[slot, row, col], repeats))
-            windows.append(_best_of(lambda: worker.worker.net.scores_at(planes, slot, row, col), repeats))
+            whole.append(_best_of(lambda: placer.worker.net(planes)[slot, row, col], repeats))
+            windows.append(_best_of(lambda: placer.worker.net.scores_at(planes, slot, row, col), repeats))
             orientations.append(len(planes))
     return (f"U-Net scores of the shipped worker's candidates (mean {np.mean(orientations):.1f} orientations)",
             f"{1e3 * np.mean(windows):.1f} ms on the candidates' windows, {1e3 * np.mean(whole):.1f} ms "
