@@ -83,11 +83,9 @@ def _unet_row(config: PackingConfig, box_heightmap: np.ndarray, oriented_sets: l
     whole, windows, orientations = [], [], []
     with torch.inference_mode(), torch.autocast("cpu", dtype=torch.bfloat16, enabled=placer.worker.bf16):
         for oriented in oriented_sets:
-            candidates, pooled = placer._candidates(box_heightmap, oriented)
-            count = min(placer.worker.candidates, candidates.score.size)
-            if count == 0:
+            choices = placer.choices(box_heightmap, oriented)
+            if not choices:
                 continue
-            choices = [placer._refine(box_heightmap, oriented, pooled, candidates, k) for k in range(count)]
             planes, cells = placer.network_inputs(box_heightmap, choices)
             slot, row, col = cells.T
             whole.append(_best_of(lambda: placer.worker.net(planes)[slot, row, col], repeats))

@@ -104,13 +104,9 @@ class LearnedPlacement(HeightmapMinimization):
         self.object_geometry = worker.object_geometry  # the episode builds its object heightmaps of this
 
     def choose(self, box_heightmap: np.ndarray, heightmaps: Sequence[OrientedHeightmaps]) -> PlacementChoice | None:
-        candidates, pooled = self._candidates(box_heightmap, heightmaps)
-        if candidates.score.size == 0:
+        choices = self.choices(box_heightmap, heightmaps)
+        if not choices:
             return None
-        choices = [
-            self._refine(box_heightmap, heightmaps, pooled, candidates, k)
-            for k in range(min(self.worker.candidates, candidates.score.size))
-        ]
         scores = self.score(box_heightmap, choices)
         best = self.pick(scores)
         tried = PlacementCandidates(
@@ -120,6 +116,12 @@ class LearnedPlacement(HeightmapMinimization):
             scores.astype(np.float64),
         )
         return replace(choices[best], score=float(scores[best]), candidates=tried)
+
+    def choices(self, box_heightmap: np.ndarray, heightmaps: Sequence[OrientedHeightmaps]) -> list[PlacementChoice]:
+        """HM's first `worker.candidates` placements at box resolution, in HM's order (none if nothing is legal)."""
+        candidates, pooled = self._candidates(box_heightmap, heightmaps)
+        return [self._refine(box_heightmap, heightmaps, pooled, candidates, k)
+                for k in range(min(self.worker.candidates, candidates.score.size))]
 
     def pick(self, scores: np.ndarray) -> int:
         """The index of the candidate to place, from their scores."""

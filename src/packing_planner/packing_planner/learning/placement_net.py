@@ -61,8 +61,7 @@ class PlacementUNet(nn.Module):
             x = _up_block(block, x, skip)
         # level 1: outputs at rows/cols r//2 - 1 .. r//2 + 1, from a 7 x 7 window of its input
         half_row, half_col = row // 2, col // 2
-        level1 = torch.cat([F.interpolate(x, size=skips[1].shape[-2:], mode="nearest"), skips[1]], dim=1)
-        level1 = _conv_window(self.up[-2], level1, slot, half_row, half_col, 3)  # (M, C, 3, 3)
+        level1 = _conv_window(self.up[-2], _up_input(x, skips[1]), slot, half_row, half_col, 3)  # (M, C, 3, 3)
         # level 0: the cell's output from a 5 x 5 window: the level-1 patch upsampled, beside the skip
         offsets = torch.arange(-2, 3)
         patch_rows = (row[:, None] + offsets) // 2 - half_row[:, None] + 1  # (M, 5) in 0..2
@@ -87,9 +86,14 @@ class PlacementUNet(nn.Module):
         return x, skips
 
 
+def _up_input(x: torch.Tensor, skip: torch.Tensor) -> torch.Tensor:
+    """A decoder block's input: x upsampled to the skip's size, concatenated with it."""
+    return torch.cat([F.interpolate(x, size=skip.shape[-2:], mode="nearest"), skip], dim=1)
+
+
 def _up_block(block: _Block, x: torch.Tensor, skip: torch.Tensor) -> torch.Tensor:
-    """One decoder block: x upsampled to the skip's size, concatenated with it, through the block."""
-    return block(torch.cat([F.interpolate(x, size=skip.shape[-2:], mode="nearest"), skip], dim=1))
+    """One decoder block on x and its skip."""
+    return block(_up_input(x, skip))
 
 
 def _windows(x: torch.Tensor, slot: torch.Tensor, row: torch.Tensor, col: torch.Tensor, radius: int
