@@ -9,7 +9,7 @@ factor: 2                   # working resolution = box resolution / factor (100 
 temperature: 0.25            # HM's units (m summed over coarse pixels): the median gap between the teacher's best two is 0.7
 learning_rate: 0.001        # Adam, the paper's first-stage rate
 batch_states: 8
-steps: 3000                 # as the shipped worker; this run was stopped at step 536 (51 min here, README)
+steps: 3000                 # as the shipped worker; run in four parts (536, 824, 1,450 on the fp32 machine; 3,000 on the bf16 one, README)
 log_every: 50
 checkpoint_minutes: 5.0
 validation_cases: 4         # training cases held out for validation
