@@ -62,7 +62,7 @@ heuristics:
   bestfit_late_fill: 0.5    # mean box height / box height from which bestfit_late_candidates apply
   bestfit_volume_exponent: 1.0  # voids per unit of volume**p (1: the ratio; 0: absolute voids)
   bestfit_checks: 5         # bestfit-check: best-scored objects whose HM placement is tried in physics
-  manager_volume_bias: 0.0  # sp: added to the network's score per e-fold of a candidate's volume
+  manager_volume_bias: 1.0  # sp: added to the network's score per e-fold of a candidate's volume (0: the network's order)
   worker_candidates: 0      # pp re-ranks at most this many of HM's best candidates (0: as many as it was trained on)
 cases:
   items: 50

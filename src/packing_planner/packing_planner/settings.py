@@ -71,7 +71,7 @@ class HeuristicConfig:
     bestfit_late_fill: float = 0.5  # mean box height over box height from which bestfit_late_candidates apply
     bestfit_volume_exponent: float = 1.0  # bestfit: voids per unit of volume**p (1: the ratio; 0: absolute voids)
     bestfit_checks: int = 5  # bestfit-check tries this many best-scored objects' HM placements in the simulator
-    manager_volume_bias: float = 0.0  # sp: added to the network's score per e-fold of a candidate's volume
+    manager_volume_bias: float = 1.0  # sp: added to the network's score per e-fold of a candidate's volume
     worker_candidates: int = 0  # pp re-ranks at most this many of HM's best candidates (0: as many as it was trained on)
 
 
