@@ -4,8 +4,9 @@ The top-K remaining objects by bounding-box volume (config.top_k) are scored
 from their planes (manager_inputs: the box, their six views, their fit maps);
 they are ranked by score (plus heuristics.manager_volume_bias times the log of
 each one's volume, 1 by default: config/volume_bias0.yaml gives the network's
-own order, config/volume_bias.yaml trades more objects for packed volume), the other remaining objects follow in bounding-box order (the
-episode packs the first ranked object that has a legal placement).
+own order, config/volume_bias.yaml trades more objects for packed volume),
+the other remaining objects follow in bounding-box order (the episode packs
+the first ranked object that has a legal placement).
 Inference as for the worker: torch.inference_mode, bf16 autocast with
 channels_last where the CPU has bf16, fp32 otherwise or with PACKING_FP32=1
 (then with the batch norms folded into the convolutions: manager_net.folded).
