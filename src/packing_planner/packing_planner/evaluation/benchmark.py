@@ -29,6 +29,7 @@ from packing_msgs_py.plan import PackingPlan
 from packing_sim.config import config_to_dict
 from packing_planner.settings import PackingConfig
 from packing_sim.object_model import ObjectInstance, ObjectModel
+from packing_sim.core_share import share_cores, threads_per_worker
 from packing_sim.parent_watch import exit_with_parent
 from packing_sim.simulator import PackingSimulator
 
@@ -59,8 +60,9 @@ _worker: dict[str, Any] = {}
 
 
 def _init_worker(config: PackingConfig, worker_checkpoint: str | None = None,
-                 manager_checkpoint: str | None = None) -> None:
+                 manager_checkpoint: str | None = None, threads: int | None = None) -> None:
     exit_with_parent()
+    share_cores(threads)
     _worker["config"] = config
     _worker["checkpoints"] = (manager_checkpoint, worker_checkpoint)
     _worker["simulator"] = PackingSimulator(config.box, config.sim)
@@ -236,10 +238,11 @@ def _run_units(
     be chosen (see next_unit) to reuse the case heightmaps it computed last.
     """
     context = multiprocessing.get_context(WORKER_START_METHOD)
+    count = max(1, min(workers, len(units)))
     slots = [
         ProcessPoolExecutor(1, mp_context=context, initializer=_init_worker,
-                            initargs=(config, worker_checkpoint, manager_checkpoint))
-        for _ in range(max(1, min(workers, len(units))))
+                            initargs=(config, worker_checkpoint, manager_checkpoint, threads_per_worker(count)))
+        for _ in range(count)
     ]
     previous_case: list[int | None] = [None] * len(slots)
     waiting, running, rows = list(units), {}, {}

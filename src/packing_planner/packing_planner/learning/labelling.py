@@ -39,6 +39,7 @@ import numpy as np
 from tqdm import tqdm
 
 from packing_msgs_py.plan import PackingPlan
+from packing_sim.core_share import share_cores, threads_per_worker
 from packing_sim.mesh_cache import cache_key, file_digest, write_json
 from packing_sim.object_model import ObjectInstance, ObjectModel
 from packing_sim.parent_watch import exit_with_parent
@@ -257,8 +258,9 @@ def write_shard(path: Path, rows: Sequence[dict[str, Any]], case_seed: int) -> N
             os.remove(temporary)
 
 
-def _init_worker(config: PackingConfig) -> None:
+def _init_worker(config: PackingConfig, threads: int | None = None) -> None:
     exit_with_parent()
+    share_cores(threads)
     _worker["config"] = config
     _worker["simulator"] = PackingSimulator(config.box, config.sim)
 
@@ -333,8 +335,9 @@ def run_labelling(
                            seed + case, teacher, set_name, config, visitor) for case in pending}
             map_on_ray(_label_task, jobs, finished, ray_address)
         elif pending:
-            with ProcessPoolExecutor(max(1, min(workers, len(pending))), mp_context=context,
-                                     initializer=_init_worker, initargs=(config,)) as pool:
+            count = max(1, min(workers, len(pending)))
+            with ProcessPoolExecutor(count, mp_context=context, initializer=_init_worker,
+                                     initargs=(config, threads_per_worker(count))) as pool:
                 futures = []
                 for case in pending:  # prepared one at a time, so the workers start on the first at once
                     instances = prepare_case(config, models, items, seed + case, split="train", progress=False)
