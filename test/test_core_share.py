@@ -19,6 +19,7 @@ def test_each_worker_gets_its_share_of_the_cores(monkeypatch, cores, workers, th
 
 def test_share_cores_sets_the_openmp_threads_and_keeps_a_users_setting(monkeypatch):
     monkeypatch.delenv("OMP_NUM_THREADS", raising=False)
+    monkeypatch.delitem(sys.modules, "torch", raising=False)  # leave this process's torch threads alone
     share_cores(None)
     assert "OMP_NUM_THREADS" not in os.environ
     share_cores(3)

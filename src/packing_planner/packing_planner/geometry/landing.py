@@ -15,6 +15,8 @@ from typing import Sequence
 import cv2
 import numpy as np
 
+from packing_sim.core_share import usable_cores
+
 from packing_planner.geometry.bottom_levels import BottomLevels, bottom_levels
 from packing_planner.geometry.object_heightmaps import OrientedHeightmaps
 
@@ -100,8 +102,7 @@ def may_be_legal(box_heightmap: np.ndarray, bottom: np.ndarray, object_height: f
 
 @lru_cache(maxsize=1)
 def _threads() -> ThreadPoolExecutor:
-    cores = len(os.sched_getaffinity(0)) if hasattr(os, "sched_getaffinity") else os.cpu_count() or 1
-    return ThreadPoolExecutor(max_workers=cores, thread_name_prefix="landing")
+    return ThreadPoolExecutor(max_workers=usable_cores(), thread_name_prefix="landing")
 
 
 # A forked child inherits the cached pool but none of its threads, and would wait on them forever.
