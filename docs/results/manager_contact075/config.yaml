@@ -4,7 +4,7 @@
 # states the shipped manager (with the default volume bias) visits (`packing label --teacher
 # bestfit+hm-contact --config docs/results/default_bias1/bestfit_volume075.yaml --visit sp`, 80 easy training
 # cases from seed 6000; no hard labels: on hard this teacher packs fewer objects than the shipped order;
-# docs/learned_manager.md, "A teacher with side contact").
+# docs/learned_manager.md, "A student of the side-contact teacher").
 labels: out/labels_c075
 out: out/train_manager_c075
 seed: 0
