@@ -434,3 +434,13 @@ def test_downsample_max_takes_block_maxima_including_ragged_edges():
     assert downsample_max(np.zeros((200, 200)), 4).shape == (50, 50)
     with pytest.raises(ValueError, match="positive integer"):
         downsample_max(heightmap, 0)
+
+
+@pytest.mark.parametrize("shape, factor", [((200, 200), 2), ((57, 33), 2), ((400, 400), 4), ((13, 7), 3)])
+def test_downsample_max_equals_the_blockwise_maximum(shape, factor):
+    heightmap = np.random.default_rng(0).random(shape).astype(np.float32)
+    heightmap[3, 4] = np.nan  # a NaN spreads to its block only, as np.max does
+    rows, cols = -(-shape[0] // factor), -(-shape[1] // factor)
+    expected = np.array([[np.max(heightmap[r * factor:(r + 1) * factor, c * factor:(c + 1) * factor])
+                          for c in range(cols)] for r in range(rows)], dtype=np.float32)
+    np.testing.assert_array_equal(downsample_max(heightmap, factor), expected)

@@ -87,7 +87,7 @@ def fit_map(box_heightmap: np.ndarray, top: np.ndarray, bottom: np.ndarray, heig
             factor: int, exponent: float = 1.0) -> np.ndarray:
     """float32 working_shape: added volume / object volume per footprint-centre cell (weighted as
     bestfit's ratio with volume exponent `exponent`), /FIT_CLIP; 1 if illegal."""
-    coarse_box = _pooled(box_heightmap[None], factor)[0]
+    coarse_box = downsample_max(box_heightmap, factor)
     return shape_fit_map(coarse_box, fit_shape(top, bottom, height, factor), box, factor, exponent)
 
 
@@ -111,21 +111,10 @@ def shape_fit_map(coarse_box: np.ndarray, shape: FitShape, box: BoxSpec, factor:
     return fit
 
 
-def _pooled(stack: np.ndarray, factor: int) -> np.ndarray:
-    """Block maximum of each (h, w) plane of a stack (a grey dilation sampled every factor pixels when factor
-    divides the shape: 10 x faster than downsample_max here)."""
-    rows, cols = stack.shape[-2:]
-    if rows % factor or cols % factor:
-        return np.stack([downsample_max(plane, factor) for plane in stack])
-    kernel = np.ones((factor, factor), np.uint8)
-    return np.stack([cv2.dilate(np.ascontiguousarray(plane, np.float32), kernel, anchor=(0, 0))[::factor, ::factor]
-                     for plane in stack])
-
-
 def view_planes(views: np.ndarray, box: BoxSpec, factor: int) -> np.ndarray:
     """float32 (6, *working_shape): the views centred on a box-sized canvas, pooled, / box height (per object)."""
     centred = np.stack([canvas(view, box.shape) for view in views])
-    return np.clip(_pooled(centred, factor) / np.float32(box.height), 0.0, 1.0)
+    return np.clip(np.stack([downsample_max(view, factor) for view in centred]) / np.float32(box.height), 0.0, 1.0)
 
 
 def state_planes(box_heightmap: np.ndarray, views: np.ndarray, box: BoxSpec, factor: int,
@@ -134,7 +123,7 @@ def state_planes(box_heightmap: np.ndarray, views: np.ndarray, box: BoxSpec, fac
 
     shapes: fit_shapes(views, factor) when already computed (they do not change during an episode).
     """
-    coarse_box = _pooled(box_heightmap[None], factor)[0]
+    coarse_box = downsample_max(box_heightmap, factor)
     fits = [shape_fit_map(coarse_box, shape, box, factor, fit_exponent)
             for shape in (fit_shapes(views, factor) if shapes is None else shapes)]
     box_plane = np.clip(coarse_box / np.float32(box.height), 0.0, 1.0)
