@@ -16,3 +16,4 @@ validation_cases: 4         # training cases held out for validation
 candidates: 8               # HM candidates the trained worker re-ranks when it plans
 target: choice              # choice (the teacher's pick) or stability (each candidate's settled-stable flag)
 rank_prior: false           # choice only: add log(how often the teacher takes HM's k-th candidate) to logit k
+init: ""                    # a worker to start from ("default": the shipped checkpoint); "": a fresh network

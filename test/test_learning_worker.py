@@ -1,5 +1,6 @@
 """The learned worker's stage 1: input planes, symmetries, and a tiny distillation run that learns and resumes."""
 import csv
+import dataclasses
 import itertools
 
 import numpy as np
@@ -83,8 +84,6 @@ def test_scoring_only_the_candidate_cells_gives_the_whole_maps_scores_there(size
 
 
 def test_the_worker_re_ranks_at_most_the_configured_number_of_candidates(labelled, tiny_checkpoint):
-    import dataclasses
-
     from packing_planner.geometry.object_heightmaps import instance_heightmaps
     from packing_planner.policies.methods import make_method
     from packing_sim.config import ConfigError
@@ -134,6 +133,25 @@ def tiny_checkpoint(labelled, tmp_path_factory):
     train_worker(TrainWorkerConfig(labels=str(labels), out=str(out), width=4, steps=5, batch_states=4, log_every=5,
                                    validation_cases=1), CONFIG, models, progress=False)
     return out / CHECKPOINT_NAME
+
+
+def test_a_worker_run_can_start_from_a_trained_worker(labelled, tiny_checkpoint, tmp_path):
+    models, labels = labelled
+    settings = dict(labels=str(labels), width=4, batch_states=4, log_every=1, validation_cases=1,
+                    learning_rate=0.0)  # no learning: the weights stay the initial ones
+    train_worker(TrainWorkerConfig(out=str(tmp_path / "fine"), steps=1, init=str(tiny_checkpoint), **settings),
+                 CONFIG, models, progress=False)
+    start = torch.load(tiny_checkpoint, weights_only=False)["model"]
+    after = torch.load(tmp_path / "fine" / CHECKPOINT_NAME, weights_only=False)["model"]
+    assert all(torch.equal(start[name], after[name]) for name in start)
+    with pytest.raises(ValueError, match="width 4 at factor 2; this run asks for width 8"):
+        train_worker(TrainWorkerConfig(out=str(tmp_path / "wide"), steps=1, init=str(tiny_checkpoint),
+                                       **dict(settings, width=8)), CONFIG, models, progress=False)
+    collision = dataclasses.replace(CONFIG, heightmaps=dataclasses.replace(CONFIG.heightmaps,
+                                                                           object_geometry="collision"))
+    with pytest.raises(ValueError, match="a worker of visual object heightmaps; these labels are collision"):
+        train_worker(TrainWorkerConfig(out=str(tmp_path / "other"), steps=1, init=str(tiny_checkpoint), **settings),
+                     collision, models, progress=False)
 
 
 def test_bbox_pp_plans_a_case_with_a_trained_checkpoint(labelled, tiny_checkpoint):
@@ -202,8 +220,6 @@ def test_the_stability_target_trains_on_each_candidates_settled_flag(labelled, t
 
 
 def test_labels_of_collision_geometry_train_on_the_objects_convex_parts(labelled):
-    import dataclasses
-
     from packing_planner.geometry.object_heightmaps import instance_heightmaps
     from packing_sim.object_model import ObjectInstance
     from packing_sim.object_sets import with_collision
@@ -219,8 +235,6 @@ def test_labels_of_collision_geometry_train_on_the_objects_convex_parts(labelled
 
 
 def test_the_rank_prior_is_the_teachers_pick_rate_by_hm_rank_and_the_worker_adds_it(labelled, tmp_path):
-    import dataclasses
-
     from packing_planner.geometry.object_heightmaps import instance_heightmaps
     from packing_planner.learning.distillation import rank_prior
     from packing_planner.learning.learned_placement import LearnedPlacement, load_worker, prior_logits
@@ -256,8 +270,6 @@ def test_the_rank_prior_is_the_teachers_pick_rate_by_hm_rank_and_the_worker_adds
 
 
 def test_the_worker_keeps_its_working_resolution_at_other_box_resolutions(tiny_checkpoint):
-    import dataclasses
-
     from packing_planner.learning.learned_placement import load_worker
 
     worker = dataclasses.replace(load_worker(tiny_checkpoint), factor=2, resolution=200)
@@ -265,8 +277,6 @@ def test_the_worker_keeps_its_working_resolution_at_other_box_resolutions(tiny_c
 
 
 def test_a_worker_plans_with_the_object_geometry_it_was_trained_on(labelled, tmp_path, slab_with_taller_collision):
-    import dataclasses
-
     from packing_planner.evaluation.episode import case_heightmaps, policy_geometry
     from packing_planner.learning.learned_placement import load_worker
     from packing_planner.policies.methods import CheckpointError, make_method

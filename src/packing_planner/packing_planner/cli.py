@@ -463,7 +463,7 @@ def build_parser() -> argparse.ArgumentParser:
     p.add_argument("--items", type=int, default=50)
     p.add_argument("--seed", type=int, default=0)
     p.add_argument("--teacher", default="bbox+hm-settled",
-                   help="SEQUENCE+PLACEMENT: PLACEMENT hm-check/hm-settled (worker) or SEQUENCE bestfit (manager)")
+                   help="SEQUENCE+PLACEMENT: PLACEMENT hm-check/hm-settled/hm-contact (worker) or SEQUENCE bestfit (manager)")
     p.add_argument("--out", default="out/labels", metavar="DIR", help="shard folder; a rerun skips finished cases")
     p.add_argument("--visit", metavar="SEQUENCE",
                    help="a sequence policy (e.g. sp) that packs while the sequence teacher scores every state it "
@@ -491,7 +491,7 @@ def build_parser() -> argparse.ArgumentParser:
     p.add_argument("--resolution", type=int, choices=(100, 200, 400))
     p.set_defaults(func=cmd_bench_kernels)
 
-    p = sub.add_parser("demo", help="over ROS: plan one 50-object easy case with the best heuristic")
+    p = sub.add_parser("demo", help="over ROS: plan one 50-object easy case with the default method, then carry it out with the UR5")
     p.add_argument("--out", default="out/demo")
     p.add_argument("--config")
     p.add_argument("--items", type=int, default=50)

@@ -32,7 +32,7 @@ from tqdm import tqdm
 
 from packing_sim.object_model import ObjectModel
 
-from packing_planner.learning.learned_placement import prior_logits
+from packing_planner.learning.learned_placement import load_worker, prior_logits
 from packing_planner.learning.placement_net import PlacementUNet
 from packing_planner.learning.student_inputs import CHANNELS
 from packing_planner.learning.training_io import (
@@ -44,6 +44,7 @@ from packing_planner.learning.training_io import (
 )
 from packing_planner.learning.label_shards import shard_paths
 from packing_planner.learning.worker_data import SYMMETRIES, LabelledStates, WorkerSample
+from packing_planner.policies.methods import PLACEMENTS
 from packing_planner.settings import PackingConfig
 
 CHECKPOINT_NAME = "checkpoint.pt"
@@ -70,6 +71,7 @@ class TrainWorkerConfig:
     candidates: int = 8  # HM candidates the trained worker re-ranks when it plans
     target: str = "choice"  # "choice" (the teacher's pick) or "stability" (each candidate's settled-stable flag)
     rank_prior: bool = False  # choice only: add log(how often the teacher takes HM's k-th candidate) to logit k
+    init: str = ""  # a worker to start from ("default": the shipped checkpoint); "": a fresh network
 
     def __post_init__(self) -> None:
         if self.target not in ("choice", "stability"):
@@ -163,8 +165,7 @@ def train_worker(
     prior = rank_prior(states, train_ids).tolist() if train.rank_prior else []
     torch.manual_seed(train.seed)
     checkpoint = out / CHECKPOINT_NAME
-    run = TrainingRun.start(PlacementUNet(len(CHANNELS), train.width), train.learning_rate, train.seed, checkpoint,
-                            resume)
+    run = TrainingRun.start(_initial_net(train, config), train.learning_rate, train.seed, checkpoint, resume)
     net, optimizer, rng, bf16, step, rows = run.net, run.optimizer, run.rng, run.bf16, run.step, run.rows
     last_save = time.monotonic()
     start = time.monotonic() - (rows[-1]["seconds"] if rows else 0.0)
@@ -193,6 +194,24 @@ def train_worker(
                              [("validation_agreement", "validation agreement with the teacher")])
                 last_save = time.monotonic()
     return rows[-1] if rows else {}
+
+
+def _initial_net(train: TrainWorkerConfig, config: PackingConfig) -> PlacementUNet:
+    """A fresh U-Net of the configured width, or the weights of `init` (same width, factor and object geometry)."""
+    if not train.init:
+        return PlacementUNet(len(CHANNELS), train.width)
+    path = PLACEMENTS["pp"].checkpoint(None) if train.init == "default" else train.init
+    if not path:
+        raise ValueError("a worker to start from 'default': no shipped worker checkpoint; give its file")
+    loaded = load_worker(Path(path))
+    width = loaded.net.head.in_channels
+    if (width, loaded.factor) != (train.width, train.factor):
+        raise ValueError(f"init {path}: a worker of width {width} at factor {loaded.factor}; this run asks for "
+                         f"width {train.width} at factor {train.factor}")
+    if loaded.object_geometry != config.heightmaps.object_geometry:
+        raise ValueError(f"init {path}: a worker of {loaded.object_geometry} object heightmaps; these labels are "
+                         f"{config.heightmaps.object_geometry} (heightmaps.object_geometry of --packing-config)")
+    return loaded.net.to(memory_format=torch.contiguous_format).train()  # float32; TrainingRun sets the format
 
 
 def shippable_worker(saved: dict[str, Any]) -> dict[str, Any]:
