@@ -10,7 +10,9 @@ p_k how often the teacher took HM's k-th candidate in the training states:
 the U-Net then learns where to leave HM's order, not the order itself (kept in
 the checkpoint; the worker adds it when it plans). Validation states
 come from held-out training cases (never the benchmark's test cases): their
-loss and how often the student's first choice is the teacher's.
+loss and how often the student's first choice is the teacher's. A run
+starts from a fresh U-Net, or from a trained worker's weights (`init`: a
+file, or "default" for the shipped one) to fine-tune it on other labels.
 
 Steps run with bf16 autocast and channels_last where the CPU supports bf16
 (2-3 x faster here), fp32 otherwise or with PACKING_FP32=1 (the tests).
