@@ -13,7 +13,8 @@ import sys
 import numpy as np
 
 from packing_planner.evaluation.cases import load_set, prepare_case
-from packing_planner.geometry.box_heightmap import downsample_max, place_on_heightmap
+from packing_planner.geometry.box_heightmap import place_on_heightmap
+from packing_planner.geometry.pooling import downsample_max
 from packing_planner.geometry.landing import landing_height_map, legal_mask
 from packing_planner.policies.placement import hm_factor
 from packing_planner.settings import load_config

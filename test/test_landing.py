@@ -14,10 +14,10 @@ from scipy.spatial.transform import Rotation
 
 from packing_planner.geometry.box_heightmap import (
     HeightmapError,
-    downsample_max,
     place_on_heightmap,
     validate_heightmap,
 )
+from packing_planner.geometry.pooling import downsample_max
 from packing_planner.settings import OrientationConfig
 from packing_planner.geometry.bottom_levels import bottom_levels
 from packing_planner.geometry.landing import (

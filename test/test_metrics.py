@@ -6,7 +6,8 @@ import numpy as np
 import pytest
 import trimesh
 
-from packing_planner.geometry.box_heightmap import downsample_max, place_on_heightmap
+from packing_planner.geometry.box_heightmap import place_on_heightmap
+from packing_planner.geometry.pooling import downsample_max
 from packing_planner.settings import ObjectiveWeights, OrientationConfig
 from packing_planner.geometry.landing import landing_height_map
 from packing_planner.evaluation.metrics import compactness, objective, pyramidality, stability_rate

@@ -88,23 +88,3 @@ def place_on_heightmap(
     footprint = heightmaps.footprint
     window[footprint] = np.maximum(window[footprint], np.float32(z) + heightmaps.top[footprint])
     return updated
-
-
-def downsample_max(heightmap: np.ndarray, factor: int) -> np.ndarray:
-    """Block maximum over factor x factor pixels, shape ceil(n / factor); edge blocks may be cut."""
-    if int(factor) != factor or factor < 1:
-        raise ValueError(f"downsampling factor must be a positive integer, got {factor}")
-    factor = int(factor)
-    array = np.asarray(heightmap, dtype=np.float32)
-    rows, cols = array.shape
-    if rows % factor or cols % factor:
-        padded = np.full((-(-rows // factor) * factor, -(-cols // factor) * factor), -np.inf, dtype=np.float32)
-        padded[:rows, :cols] = array
-        array = padded
-    # the maximum of the factor**2 strided sub-grids: 20-35 x faster than a reshape's max(axis=(1, 3))
-    out = array[::factor, ::factor].copy()
-    for row in range(factor):
-        for col in range(factor):
-            if row or col:
-                np.maximum(out, array[row::factor, col::factor], out=out)
-    return out

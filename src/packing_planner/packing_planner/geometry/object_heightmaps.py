@@ -21,6 +21,7 @@ import trimesh
 from packing_planner.settings import PackingConfig
 from packing_planner.geometry.bottom_levels import BottomLevels, bottom_levels
 from packing_planner.geometry.orientations import Orientation, orientation_set
+from packing_planner.geometry.pooling import downsample_max, downsample_min
 from packing_sim.object_model import ObjectInstance
 from packing_sim.object_views import ObjectHeightmapError, check_mesh_inputs, surface_columns
 
@@ -66,16 +67,10 @@ class OrientedHeightmaps:
         """
         cache = self.__dict__.setdefault("_pooled", {})  # frozen: like cached_property, write __dict__
         if factor not in cache:
-            h, w = self.bottom.shape
-            rows, cols = -(-h // factor), -(-w // factor)
-            top = np.zeros((rows * factor, cols * factor), np.float32)
-            bottom = np.full((rows * factor, cols * factor), np.inf, np.float32)
-            top[:h, :w] = self.top
-            bottom[:h, :w] = self.bottom
             cache[factor] = OrientedHeightmaps(
                 self.orientation,
-                top.reshape(rows, factor, cols, factor).max(axis=(1, 3)),
-                bottom.reshape(rows, factor, cols, factor).min(axis=(1, 3)),
+                downsample_max(self.top, factor),
+                downsample_min(self.bottom, factor),
                 self.origin_offset,
                 self.com_offset,
             )

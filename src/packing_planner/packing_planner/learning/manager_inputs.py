@@ -25,7 +25,7 @@ import numpy as np
 from packing_sim.config import BoxSpec
 
 from packing_planner.geometry.bottom_levels import BottomLevels, bottom_levels
-from packing_planner.geometry.box_heightmap import downsample_max
+from packing_planner.geometry.pooling import downsample_max, downsample_min
 from packing_planner.geometry.landing import landing_height_map, legal_mask
 from packing_planner.learning.student_inputs import canvas, working_shape
 from packing_planner.policies.sequence_teachers import weighted_ratio
@@ -54,10 +54,6 @@ def _stable_pose_surfaces(views: np.ndarray) -> tuple[np.ndarray, np.ndarray, fl
     return top, bottom, height
 
 
-def _block_min(image: np.ndarray, factor: int) -> np.ndarray:
-    return -downsample_max(-image, factor)
-
-
 @dataclass(frozen=True)
 class FitShape:
     """One pose of an object at the manager's working resolution, as its fit map needs it (fixed per object)."""
@@ -71,7 +67,7 @@ class FitShape:
 
 def fit_shape(top: np.ndarray, bottom: np.ndarray, height: float, factor: int) -> FitShape:
     """A pose's FitShape from its top and bottom heightmaps (as _stable_pose_surfaces gives them)."""
-    coarse_top, coarse_bottom = downsample_max(top, factor), _block_min(bottom, factor)
+    coarse_top, coarse_bottom = downsample_max(top, factor), downsample_min(bottom, factor)
     footprint = np.isfinite(coarse_bottom)
     volume = max(float(np.sum(top - np.where(np.isfinite(bottom), bottom, top))), 1e-9)
     return FitShape(coarse_top, footprint, bottom_levels(np.where(footprint, coarse_bottom, np.inf)), height, volume)

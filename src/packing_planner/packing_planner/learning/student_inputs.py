@@ -16,7 +16,7 @@ import numpy as np
 
 from packing_sim.config import BoxSpec
 
-from packing_planner.geometry.box_heightmap import downsample_max
+from packing_planner.geometry.pooling import downsample_max
 from packing_planner.geometry.landing import legal_mask
 from packing_planner.geometry.object_heightmaps import OrientedHeightmaps
 

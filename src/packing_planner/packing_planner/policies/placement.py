@@ -10,7 +10,7 @@ import numpy as np
 from packing_sim.config import BoxSpec
 
 from packing_planner.settings import HeuristicConfig, ObjectiveWeights
-from packing_planner.geometry.box_heightmap import downsample_max
+from packing_planner.geometry.pooling import downsample_max
 from packing_planner.geometry.landing import footprint_corner, over_lid
 from packing_planner.geometry.object_heightmaps import OrientedHeightmaps
 from packing_planner.policies.base import PlacementCandidates, PlacementChoice

@@ -14,7 +14,7 @@ from typing import Sequence
 import cv2
 import numpy as np
 
-from packing_planner.geometry.box_heightmap import downsample_max
+from packing_planner.geometry.pooling import downsample_max
 from packing_planner.geometry.landing import landing_height_map, landing_height_maps, legal_mask, may_be_legal
 from packing_planner.geometry.object_heightmaps import OrientedHeightmaps
 from packing_planner.policies.base import PlacementCandidates
