@@ -1,7 +1,7 @@
 # `packing train worker-q --config config/train_worker_q.yaml [--resume]`: stage 2 of the learned worker
 # (the paper's Q-learning on dJ over HM's top candidates, in the bounding-box order, from the stage-1 weights).
 # The values below are the built-in defaults (packing_planner.learning.q_learning.TrainQConfig).
-worker_init: ""             # stage-1 checkpoint (packing train worker) or worker.pt to start from; "": fresh
+worker_init: ""             # stage-1 checkpoint (packing train worker) or worker.pt to start from ("default": the shipped one); "": fresh
 manager_init: ""            # "": the bounding-box order (the worker alone)
 out: out/train_worker_q     # episodes/ (rollout shards), checkpoint.pt, worker.pt, log.csv, curve.png
 seed: 0

@@ -149,7 +149,8 @@ def test_a_worker_run_can_start_from_a_trained_worker(labelled, tiny_checkpoint,
                                        **dict(settings, width=8)), CONFIG, models, progress=False)
     collision = dataclasses.replace(CONFIG, heightmaps=dataclasses.replace(CONFIG.heightmaps,
                                                                            object_geometry="collision"))
-    with pytest.raises(ValueError, match="a worker of visual object heightmaps; these labels are collision"):
+    with pytest.raises(ValueError, match="was trained on visual object heightmaps; this run's config has "
+                                         "heightmaps.object_geometry 'collision'"):
         train_worker(TrainWorkerConfig(out=str(tmp_path / "other"), steps=1, init=str(tiny_checkpoint), **settings),
                      collision, models, progress=False)
 

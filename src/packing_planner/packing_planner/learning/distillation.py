@@ -34,7 +34,7 @@ from tqdm import tqdm
 
 from packing_sim.object_model import ObjectModel
 
-from packing_planner.learning.learned_placement import load_worker, prior_logits
+from packing_planner.learning.learned_placement import load_initial_worker, prior_logits
 from packing_planner.learning.placement_net import PlacementUNet
 from packing_planner.learning.student_inputs import CHANNELS
 from packing_planner.learning.training_io import (
@@ -46,7 +46,6 @@ from packing_planner.learning.training_io import (
 )
 from packing_planner.learning.label_shards import shard_paths
 from packing_planner.learning.worker_data import SYMMETRIES, LabelledStates, WorkerSample
-from packing_planner.policies.methods import PLACEMENTS
 from packing_planner.settings import PackingConfig
 
 CHECKPOINT_NAME = "checkpoint.pt"
@@ -202,18 +201,12 @@ def _initial_net(train: TrainWorkerConfig, config: PackingConfig) -> PlacementUN
     """A fresh U-Net of the configured width, or the weights of `init` (same width, factor and object geometry)."""
     if not train.init:
         return PlacementUNet(len(CHANNELS), train.width)
-    path = PLACEMENTS["pp"].checkpoint(None) if train.init == "default" else train.init
-    if not path:
-        raise ValueError("a worker to start from 'default': no shipped worker checkpoint; give its file")
-    loaded = load_worker(Path(path))
+    loaded = load_initial_worker(train.init, config.heightmaps.object_geometry)
     width = loaded.net.head.in_channels
     if (width, loaded.factor) != (train.width, train.factor):
-        raise ValueError(f"init {path}: a worker of width {width} at factor {loaded.factor}; this run asks for "
-                         f"width {train.width} at factor {train.factor}")
-    if loaded.object_geometry != config.heightmaps.object_geometry:
-        raise ValueError(f"init {path}: a worker of {loaded.object_geometry} object heightmaps; these labels are "
-                         f"{config.heightmaps.object_geometry} (heightmaps.object_geometry of --packing-config)")
-    return loaded.net.to(memory_format=torch.contiguous_format).train()  # float32; TrainingRun sets the format
+        raise ValueError(f"init {loaded.path}: a worker of width {width} at factor {loaded.factor}; this run asks "
+                         f"for width {train.width} at factor {train.factor}")
+    return loaded.net.train()  # float32 as loaded; TrainingRun.start sets the memory format
 
 
 def shippable_worker(saved: dict[str, Any]) -> dict[str, Any]:

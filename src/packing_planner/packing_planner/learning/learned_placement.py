@@ -33,7 +33,7 @@ from packing_planner.learning.placement_net import PlacementUNet, bf16_supported
 from packing_planner.learning.student_inputs import CHANNELS, orientation_planes
 from packing_planner.learning.training_io import factor_at, read_checkpoint
 from packing_planner.policies.base import PlacementCandidates, PlacementChoice
-from packing_planner.policies.methods import CheckpointError
+from packing_planner.policies.methods import PLACEMENTS, CheckpointError
 from packing_planner.policies.placement import HeightmapMinimization
 from packing_planner.settings import HeuristicConfig
 
@@ -83,6 +83,19 @@ def load_worker(path: Path) -> LoadedWorker:
         raise CheckpointError(f"worker checkpoint {path} names object geometry {geometry!r}, not one of {GEOMETRIES}")
     return LoadedWorker(net, int(train["factor"]), int(train.get("candidates", 8)), bf16, Path(path),
                         str(train.get("target", "choice")), prior, geometry, int(saved.get("box_resolution", 200)))
+
+
+def load_initial_worker(init: str, geometry: str) -> LoadedWorker:
+    """The worker a training run starts from: "default" is the shipped checkpoint, else a file; refused when it
+    was trained on other object heightmaps than this run's `geometry` (heightmaps.object_geometry)."""
+    path = PLACEMENTS["pp"].checkpoint(None) if init == "default" else init
+    if not path:
+        raise ValueError("a worker to start from 'default': no shipped worker checkpoint; give its file")
+    loaded = load_worker(Path(path))
+    if loaded.object_geometry != geometry:
+        raise ValueError(f"{path} was trained on {loaded.object_geometry} object heightmaps; this run's config has "
+                         f"heightmaps.object_geometry {geometry!r}: use the config it was trained with")
+    return loaded
 
 
 def prior_logits(prior: Sequence[float], count: int) -> np.ndarray:

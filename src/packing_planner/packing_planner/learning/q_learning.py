@@ -47,7 +47,7 @@ from packing_planner.evaluation.cases import prepare_case
 from packing_planner.evaluation.episode import PolicyPlacer, case_heightmaps, run_episode
 from packing_planner.learning.distillation import candidate_scores
 from packing_planner.learning.labelling import SequenceRecorder, WorkerRecorder, write_shard
-from packing_planner.learning.learned_placement import LearnedPlacement, LoadedWorker, load_worker
+from packing_planner.learning.learned_placement import LearnedPlacement, LoadedWorker, load_initial_worker
 from packing_planner.learning.learned_sequence import LearnedSequence, LoadedManager, load_initial_manager
 from packing_planner.learning.manager_data import LabelledSequenceStates
 from packing_planner.learning.manager_inputs import CHANNELS as MANAGER_CHANNELS
@@ -73,7 +73,7 @@ ScoreFunction = Callable[[torch.nn.Module, Sequence[Any]], Sequence[torch.Tensor
 class TrainQConfig:
     """config/train_worker_q.yaml and config/train_joint.yaml: what `packing train worker-q|joint` read."""
 
-    worker_init: str = ""  # stage-1 checkpoint or worker.pt to start from ("": a fresh U-Net)
+    worker_init: str = ""  # stage-1 checkpoint or worker.pt to start from ("default": the shipped one; "": a fresh U-Net)
     manager_init: str = ""  # joint: the manager to start from ("default": the shipped one); "": bbox order
     out: str = "out/train_worker_q"  # episodes/, checkpoint.pt, worker.pt (manager.pt), log.csv, curve.png
     seed: int = 0
@@ -234,11 +234,7 @@ class _Learners:
 def _initial_learners(train: TrainQConfig, bf16: bool, config: PackingConfig) -> _Learners:
     """The stage-1 (or a fresh) worker and, when asked for, the distilled manager."""
     if train.worker_init:
-        stage1 = load_worker(Path(train.worker_init))
-        if stage1.object_geometry != config.heightmaps.object_geometry:
-            raise ValueError(f"worker_init {train.worker_init} was trained on {stage1.object_geometry} object "
-                             f"heightmaps; this run's config has heightmaps.object_geometry "
-                             f"{config.heightmaps.object_geometry!r}: use the config it was trained with")
+        stage1 = load_initial_worker(train.worker_init, config.heightmaps.object_geometry)
         net, factor = stage1.net, stage1.factor
     else:
         net, factor = PlacementUNet(len(WORKER_CHANNELS), train.width), train.factor
