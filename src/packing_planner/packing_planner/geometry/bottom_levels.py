@@ -14,7 +14,7 @@ landing-height map of that orientation.
 from __future__ import annotations
 
 from dataclasses import dataclass
-from functools import cached_property
+from functools import cached_property, lru_cache
 
 import numpy as np
 
@@ -38,20 +38,30 @@ class LevelPart:
 
 @dataclass(frozen=True)
 class BottomLevels:
-    """A bottom heightmap as its level parts, lowest level first."""
+    """A bottom heightmap as flat dilation kernels, each at one level: the rectangles, then one residual
+    mask per level that has one (lowest level first within each)."""
 
     shape: tuple[int, int]
-    parts: tuple[LevelPart, ...]
+    kernels: tuple[tuple[int, int, np.ndarray, float], ...]  # (row, col, flat uint8 kernel, level)
+    rectangle_count: int  # the first kernels are rectangles
 
     @cached_property
-    def kernels(self) -> tuple[tuple[int, int, np.ndarray, float], ...]:
-        """(row, col, flat uint8 kernel, level) of every rectangle and residual mask, for the dilations."""
-        out = []
-        for part in self.parts:
-            out += [(row, col, np.ones((rows, cols), np.uint8), part.level) for row, col, rows, cols in part.rectangles]
-            if part.mask is not None:
-                out.append((*part.mask_corner, part.mask, part.level))
-        return tuple(out)
+    def parts(self) -> tuple[LevelPart, ...]:
+        """The kernels grouped by level, lowest first."""
+        rectangles: dict[float, list[tuple[int, int, int, int]]] = {}
+        for row, col, kernel, level in self.kernels[: self.rectangle_count]:
+            rectangles.setdefault(level, []).append((row, col, *kernel.shape))
+        masks = {level: (kernel, (row, col)) for row, col, kernel, level in self.kernels[self.rectangle_count :]}
+        return tuple(LevelPart(level, tuple(rectangles.get(level, ())), *masks.get(level, (None, (0, 0))))
+                     for level in sorted(rectangles.keys() | masks.keys()))
+
+
+@lru_cache(maxsize=4096)
+def _ones(rows: int, cols: int) -> np.ndarray:
+    """A read-only flat rectangular kernel (shared: many objects have rectangles of one size)."""
+    kernel = np.ones((rows, cols), np.uint8)
+    kernel.flags.writeable = False
+    return kernel
 
 
 def _check_bottom(bottom: np.ndarray) -> np.ndarray:
@@ -75,46 +85,49 @@ def _check_bottom(bottom: np.ndarray) -> np.ndarray:
 def bottom_levels(bottom: np.ndarray) -> BottomLevels:
     """Split a bottom heightmap into per-level rectangles and residual masks."""
     bottom = _check_bottom(bottom)
-    rows, cols = np.nonzero(np.isfinite(bottom))
+    rows, cols = np.nonzero(np.isfinite(bottom))  # row-major, so a stable sort by level keeps rows, then columns
     values = bottom[rows, cols]
-    order = np.lexsort((cols, rows, values))
+    order = np.argsort(values, kind="stable")
     rows, cols, values = rows[order], cols[order], values[order]
+    new_level = np.empty(rows.size, bool)
+    new_level[0], new_level[1:] = True, values[1:] != values[:-1]
+    level_of = np.cumsum(new_level) - 1
 
     # runs: consecutive pixels of one row at one level
-    run_start = np.ones(rows.size, bool)
-    run_start[1:] = (values[1:] != values[:-1]) | (rows[1:] != rows[:-1]) | (cols[1:] != cols[:-1] + 1)
+    run_start = new_level.copy()
+    run_start[1:] |= (rows[1:] != rows[:-1]) | (cols[1:] != cols[:-1] + 1)
     starts = np.flatnonzero(run_start)
     ends = np.append(starts[1:], rows.size)
-    run_value, run_row = values[starts], rows[starts]
+    run_level, run_row = level_of[starts], rows[starts]
     run_col0, run_col1 = cols[starts], cols[ends - 1] + 1
 
-    # stacks: runs of one level with the same columns on consecutive rows
-    by_stack = np.lexsort((run_row, run_col1, run_col0, run_value))
+    # stacks: runs of one level with the same columns on consecutive rows (one sort key: level, columns, row)
+    span_rows, span_cols = bottom.shape[0], bottom.shape[1] + 1
+    key = ((run_level * span_cols + run_col0) * span_cols + run_col1) * span_rows + run_row
+    by_stack = np.argsort(key)
     stack_start = np.ones(by_stack.size, bool)
-    v, r, c0, c1 = run_value[by_stack], run_row[by_stack], run_col0[by_stack], run_col1[by_stack]
-    stack_start[1:] = (v[1:] != v[:-1]) | (c0[1:] != c0[:-1]) | (c1[1:] != c1[:-1]) | (r[1:] != r[:-1] + 1)
+    lv, r, c0, c1 = run_level[by_stack], run_row[by_stack], run_col0[by_stack], run_col1[by_stack]
+    stack_start[1:] = (lv[1:] != lv[:-1]) | (c0[1:] != c0[:-1]) | (c1[1:] != c1[:-1]) | (r[1:] != r[:-1] + 1)
     first = np.flatnonzero(stack_start)
     heights = np.diff(np.append(first, by_stack.size))
     widths = c1[first] - c0[first]
     rectangle = (heights >= RECTANGLE_MIN_ROWS) & (heights * widths >= RECTANGLE_MIN_PIXELS)
+    level_values = values[new_level].tolist()
 
-    # pixels of the rectangles' runs (disjoint intervals of the sorted pixels), by a difference array
-    runs = by_stack[np.repeat(rectangle, heights)]
-    marks = np.zeros(rows.size + 1, np.int32)
-    np.add.at(marks, starts[runs], 1)
-    np.add.at(marks, ends[runs], -1)
-    in_rectangle = np.cumsum(marks[:-1]) > 0
-    rectangles: dict[float, list[tuple[int, int, int, int]]] = {}
-    for k in np.flatnonzero(rectangle):
-        i = first[k]
-        rectangles.setdefault(float(v[i]), []).append((int(r[i]), int(c0[i]), int(heights[k]), int(widths[k])))
+    kernels = [(int(r[i]), int(c0[i]), _ones(int(heights[k]), int(widths[k])), level_values[lv[i]])
+               for k in np.flatnonzero(rectangle).tolist() for i in (first[k],)]
+    rectangle_count = len(kernels)
+    in_rectangle = np.zeros(rows.size, bool)
+    if rectangle_count:  # pixels of the rectangles' runs (disjoint intervals of the sorted pixels)
+        runs = by_stack[np.repeat(rectangle, heights)]
+        marks = np.zeros(rows.size + 1, np.int32)
+        marks[starts[runs]] += 1
+        marks[ends[runs]] -= 1
+        in_rectangle = np.cumsum(marks[:-1]) > 0
 
     # the residual pixels, grouped by level (the pixels are sorted by level): each group's bounding box is
     # its mask, all masks carved out of one buffer
-    levels, level_starts = np.unique(values, return_index=True)
-    level_of = np.repeat(np.arange(levels.size), np.diff(np.append(level_starts, values.size)))
     residual = np.flatnonzero(~in_rectangle)
-    masks: dict[int, tuple[np.ndarray, tuple[int, int]]] = {}
     if residual.size:
         residual_level = level_of[residual]
         group = np.flatnonzero(np.append(True, residual_level[1:] != residual_level[:-1]))
@@ -126,12 +139,8 @@ def bottom_levels(bottom: np.ndarray) -> BottomLevels:
         member = np.repeat(np.arange(group.size), np.diff(np.append(group, residual.size)))
         buffer = np.zeros(offset[-1], np.uint8)
         buffer[offset[member] + (res_rows - row0[member]) * mask_cols[member] + res_cols - col0[member]] = 1
-        for level, top, left, height, width, start in zip(residual_level[group].tolist(), row0.tolist(),
-                                                          col0.tolist(), mask_rows.tolist(), mask_cols.tolist(),
-                                                          offset.tolist()):
-            masks[level] = (buffer[start : start + height * width].reshape(height, width), (top, left))
-    parts = [
-        LevelPart(float(level), tuple(rectangles.get(float(level), ())), *masks.get(index, (None, (0, 0))))
-        for index, level in enumerate(levels.tolist())
-    ]
-    return BottomLevels(bottom.shape, tuple(parts))
+        kernels += [(top, left, buffer[start : start + height * width].reshape(height, width), level_values[index])
+                    for index, top, left, height, width, start in zip(
+                        residual_level[group].tolist(), row0.tolist(), col0.tolist(), mask_rows.tolist(),
+                        mask_cols.tolist(), offset.tolist())]
+    return BottomLevels(bottom.shape, tuple(kernels), rectangle_count)

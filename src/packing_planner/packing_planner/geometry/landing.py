@@ -63,13 +63,15 @@ def landing_height_map(box_heightmap: np.ndarray, bottom: np.ndarray | BottomLev
 
     # inside[i, j] is the landing height with the footprint's corner at box pixel (i, j).
     inside = np.full((valid_rows, valid_cols), -np.inf, dtype=np.float32)
+    term = np.empty_like(inside)
     for row, col, kernel, level in levels.kernels:
         # With the anchor at the kernel's (0, 0), dilate(src)[i, j] = max over kernel (a, b) of
         # src[i + a, j + b]; src is cut so that no output pixel we keep reads past its border.
         rows, cols = kernel.shape
         source = box_heightmap[row : row + valid_rows + rows - 1, col : col + valid_cols + cols - 1]
         dilated = cv2.dilate(source, kernel, anchor=(0, 0), borderType=cv2.BORDER_REPLICATE)
-        np.maximum(inside, dilated[:valid_rows, :valid_cols] - level, out=inside)
+        np.subtract(dilated[:valid_rows, :valid_cols], level, out=term)
+        np.maximum(inside, term, out=inside)
 
     landing[inside_window] = inside
     return landing
@@ -90,14 +92,23 @@ def may_be_legal(box_heightmap: np.ndarray, bottom: np.ndarray, object_height: f
     valid_rows, valid_cols = box_heightmap.shape[0] - foot_rows + 1, box_heightmap.shape[1] - foot_cols + 1
     if valid_rows <= 0 or valid_cols <= 0:
         return False
-    rows = np.unique(np.linspace(0, foot_rows - 1, samples).round().astype(int))
-    cols = np.unique(np.linspace(0, foot_cols - 1, samples).round().astype(int))
-    picks = {(int(r), int(c)) for r in rows for c in cols if np.isfinite(bottom[r, c])}
-    picks.add(tuple(int(v) for v in np.unravel_index(np.argmin(bottom), bottom.shape)))
+    rows, cols = np.meshgrid(_samples(foot_rows, samples), _samples(foot_cols, samples), indexing="ij")
+    sampled = np.isfinite(bottom[rows, cols])
+    lowest = np.unravel_index(np.argmin(bottom), bottom.shape)
     bound = np.full((valid_rows, valid_cols), -np.inf, dtype=np.float32)
-    for r, c in picks:
-        np.maximum(bound, box_heightmap[r : r + valid_rows, c : c + valid_cols] - bottom[r, c], out=bound)
+    term = np.empty_like(bound)
+    for r, c in zip(rows[sampled].tolist() + [int(lowest[0])], cols[sampled].tolist() + [int(lowest[1])]):
+        np.subtract(box_heightmap[r : r + valid_rows, c : c + valid_cols], bottom[r, c], out=term)
+        np.maximum(bound, term, out=bound)
     return bool(legal_mask(bound - np.float32(1e-6), object_height, box_height).any())
+
+
+@lru_cache(maxsize=1024)
+def _samples(size: int, samples: int) -> np.ndarray:
+    """`samples` evenly spaced indices of 0 .. size - 1, without repeats (may_be_legal's grid)."""
+    picks = np.unique(np.linspace(0, size - 1, samples).round().astype(int))
+    picks.flags.writeable = False
+    return picks
 
 
 @lru_cache(maxsize=1)
