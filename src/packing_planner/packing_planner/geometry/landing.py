@@ -92,7 +92,7 @@ def may_be_legal(box_heightmap: np.ndarray, bottom: np.ndarray, object_height: f
     valid_rows, valid_cols = box_heightmap.shape[0] - foot_rows + 1, box_heightmap.shape[1] - foot_cols + 1
     if valid_rows <= 0 or valid_cols <= 0:
         return False
-    rows, cols = np.meshgrid(_samples(foot_rows, samples), _samples(foot_cols, samples), indexing="ij")
+    rows, cols = _sample_grid(foot_rows, foot_cols, samples)
     sampled = np.isfinite(bottom[rows, cols])
     lowest = np.unravel_index(np.argmin(bottom), bottom.shape)
     bound = np.full((valid_rows, valid_cols), -np.inf, dtype=np.float32)
@@ -103,12 +103,14 @@ def may_be_legal(box_heightmap: np.ndarray, bottom: np.ndarray, object_height: f
     return bool(legal_mask(bound - np.float32(1e-6), object_height, box_height).any())
 
 
-@lru_cache(maxsize=1024)
-def _samples(size: int, samples: int) -> np.ndarray:
-    """`samples` evenly spaced indices of 0 .. size - 1, without repeats (may_be_legal's grid)."""
-    picks = np.unique(np.linspace(0, size - 1, samples).round().astype(int))
-    picks.flags.writeable = False
-    return picks
+@lru_cache(maxsize=4096)
+def _sample_grid(rows: int, cols: int, samples: int) -> tuple[np.ndarray, np.ndarray]:
+    """may_be_legal's grid over a rows x cols footprint: `samples` evenly spaced indices per axis, no repeats."""
+    picks = [np.unique(np.linspace(0, size - 1, samples).round().astype(int)) for size in (rows, cols)]
+    grid = np.meshgrid(*picks, indexing="ij")
+    for axis in grid:
+        axis.flags.writeable = False
+    return grid[0], grid[1]
 
 
 @lru_cache(maxsize=1)
