@@ -114,8 +114,9 @@ def bottom_levels(bottom: np.ndarray) -> BottomLevels:
     rectangle = (heights >= RECTANGLE_MIN_ROWS) & (heights * widths >= RECTANGLE_MIN_PIXELS)
     level_values = values[new_level].tolist()
 
-    kernels = [(int(r[i]), int(c0[i]), _ones(int(heights[k]), int(widths[k])), level_values[lv[i]])
-               for k in np.flatnonzero(rectangle).tolist() for i in (first[k],)]
+    at = first[rectangle]  # each rectangle's first run, in stack order
+    kernels = [(top, left, _ones(height, width), level_values[level]) for top, left, height, width, level in zip(
+        r[at].tolist(), c0[at].tolist(), heights[rectangle].tolist(), widths[rectangle].tolist(), lv[at].tolist())]
     rectangle_count = len(kernels)
     in_rectangle = np.zeros(rows.size, bool)
     if rectangle_count:  # pixels of the rectangles' runs (disjoint intervals of the sorted pixels)
