@@ -17,3 +17,4 @@ candidates: 8               # HM candidates the trained worker re-ranks when it 
 target: choice              # choice (the teacher's pick) or stability (each candidate's settled-stable flag)
 rank_prior: false           # choice only: add log(how often the teacher takes HM's k-th candidate) to logit k
 init: ""                    # a worker to start from ("default": the shipped checkpoint); "": a fresh network
+channels: [box, landing, legal, object_top, object_bottom]  # input planes; support_mean, ring_mean may follow (student_inputs)

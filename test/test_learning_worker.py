@@ -155,6 +155,41 @@ def test_a_worker_run_can_start_from_a_trained_worker(labelled, tiny_checkpoint,
                      collision, models, progress=False)
 
 
+def test_a_run_with_the_footprint_planes_starts_as_its_init_and_plans(labelled, tiny_checkpoint, tmp_path):
+    from packing_planner.geometry.object_heightmaps import instance_heightmaps
+    from packing_planner.learning.learned_placement import LearnedPlacement, load_worker
+    from packing_planner.learning.student_inputs import CHANNELS, KNOWN_CHANNELS
+    from packing_planner.policies.methods import CheckpointError
+    from packing_sim.object_model import ObjectInstance
+
+    models, labels = labelled
+    settings = dict(labels=str(labels), width=4, batch_states=4, log_every=1, validation_cases=1, learning_rate=0.0,
+                    init=str(tiny_checkpoint))
+    train_worker(TrainWorkerConfig(out=str(tmp_path / "wider"), steps=1, channels=KNOWN_CHANNELS, **settings),
+                 CONFIG, models, progress=False)
+    wider, init = load_worker(tmp_path / "wider" / WEIGHTS_NAME), load_worker(tiny_checkpoint)
+    assert wider.channels == KNOWN_CHANNELS and init.channels == CHANNELS
+    first = wider.net.down[0][0].weight
+    assert first.shape[1] == len(KNOWN_CHANNELS) and not first[:, len(CHANNELS):].any()
+    empty = np.zeros(CONFIG.box.shape, np.float32)
+    heightmaps = instance_heightmaps(ObjectInstance(0, models[1], 1.0), CONFIG)
+    planners = [LearnedPlacement(CONFIG.box, CONFIG.heuristics, worker) for worker in (wider, init)]
+    choices = planners[1].choices(empty, heightmaps)
+    planes, _ = planners[0].network_inputs(empty, choices)
+    assert planes.shape[1] == len(KNOWN_CHANNELS) and planes[:, -1, 50, 50].abs().max() < 1e-6  # empty box, middle
+    assert planes[:, -1, 0, 0].min() > 0.5  # a corner's ring is mostly wall, read as the lid
+    assert np.allclose(planners[0].score(empty, choices), planners[1].score(empty, choices), atol=1e-2)
+    with pytest.raises(ValueError, match="must start with them"):
+        train_worker(TrainWorkerConfig(out=str(tmp_path / "other"), steps=1, channels=KNOWN_CHANNELS[1:], **settings),
+                     CONFIG, models, progress=False)
+    with pytest.raises(ValueError, match="channels must be distinct names"):
+        TrainWorkerConfig(channels=("box", "depth"))
+    saved = torch.load(tiny_checkpoint, weights_only=False)
+    torch.save({**saved, "channels": ("box", "depth")}, tmp_path / "odd.pt")
+    with pytest.raises(CheckpointError, match="odd.pt was trained on input planes"):
+        load_worker(tmp_path / "odd.pt")
+
+
 def test_bbox_pp_plans_a_case_with_a_trained_checkpoint(labelled, tiny_checkpoint):
     from packing_planner.evaluation.planning import plan_case
     from packing_sim.case_spec import physics_ready

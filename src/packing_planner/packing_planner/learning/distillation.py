@@ -36,7 +36,7 @@ from packing_sim.object_model import ObjectModel
 
 from packing_planner.learning.learned_placement import load_initial_worker, prior_logits
 from packing_planner.learning.placement_net import PlacementUNet
-from packing_planner.learning.student_inputs import CHANNELS
+from packing_planner.learning.student_inputs import CHANNELS, KNOWN_CHANNELS
 from packing_planner.learning.training_io import (
     TrainingRun,
     gradient_step,
@@ -73,12 +73,16 @@ class TrainWorkerConfig:
     target: str = "choice"  # "choice" (the teacher's pick) or "stability" (each candidate's settled-stable flag)
     rank_prior: bool = False  # choice only: add log(how often the teacher takes HM's k-th candidate) to logit k
     init: str = ""  # a worker to start from ("default": the shipped checkpoint); "": a fresh network
+    channels: tuple[str, ...] = CHANNELS  # input planes (student_inputs.KNOWN_CHANNELS); init's first ones, then more
 
     def __post_init__(self) -> None:
         if self.target not in ("choice", "stability"):
             raise ValueError(f"target must be 'choice' or 'stability', got {self.target!r}")
         if self.rank_prior and self.target != "choice":
             raise ValueError("rank_prior needs target 'choice' (it is a prior over the teacher's pick)")
+        unknown = [name for name in self.channels if name not in KNOWN_CHANNELS]
+        if unknown or len(set(self.channels)) != len(self.channels) or not self.channels:
+            raise ValueError(f"channels must be distinct names among {KNOWN_CHANNELS}, got {self.channels}")
 
 
 def rank_prior(states: LabelledStates, indices: Sequence[int]) -> np.ndarray:
@@ -161,7 +165,8 @@ def train_worker(
     """Run (or resume) stage 1; returns the last log row. Writes OUT/checkpoint.pt, worker.pt, log.csv, curve.png."""
     out = Path(train.out)
     out.mkdir(parents=True, exist_ok=True)
-    states = LabelledStates(shard_paths(train.labels), config, models, train.factor, train.temperature)
+    states = LabelledStates(shard_paths(train.labels), config, models, train.factor, train.temperature,
+                            train.channels)
     train_ids, validation_ids = split_states(states, train.validation_cases)
     prior = rank_prior(states, train_ids).tolist() if train.rank_prior else []
     torch.manual_seed(train.seed)
@@ -186,7 +191,7 @@ def train_worker(
                 bar.set_postfix(loss=f"{rows[-1]['train_loss']:.3f}", agree=f"{rows[-1]['validation_agreement']:.2f}")
             if time.monotonic() - last_save > 60 * train.checkpoint_minutes or step == train.steps:
                 run.step, run.rows = step, rows
-                saved = {**run.state(), "train_config": asdict(train), "channels": CHANNELS, "rank_prior": prior,
+                saved = {**run.state(), "train_config": asdict(train), "channels": train.channels, "rank_prior": prior,
                          "object_geometry": config.heightmaps.object_geometry,
                          "box_resolution": config.box.resolution}
                 save_checkpoint(checkpoint, saved)
@@ -198,15 +203,34 @@ def train_worker(
 
 
 def _initial_net(train: TrainWorkerConfig, config: PackingConfig) -> PlacementUNet:
-    """A fresh U-Net of the configured width, or the weights of `init` (same width, factor and object geometry)."""
+    """A fresh U-Net of the configured width, or the weights of `init` (same width, factor and object geometry;
+    channels past init's own start with zero weights, so the network starts as init plans)."""
     if not train.init:
-        return PlacementUNet(len(CHANNELS), train.width)
+        return PlacementUNet(len(train.channels), train.width)
     loaded = load_initial_worker(train.init, config.heightmaps.object_geometry)
     width = loaded.net.head.in_channels
     if (width, loaded.factor) != (train.width, train.factor):
         raise ValueError(f"init {loaded.path}: a worker of width {width} at factor {loaded.factor}; this run asks "
                          f"for width {train.width} at factor {train.factor}")
-    return loaded.net.train()  # float32 as loaded; TrainingRun.start sets the memory format
+    if train.channels[: len(loaded.channels)] != loaded.channels:
+        raise ValueError(f"init {loaded.path} reads channels {loaded.channels}; this run's channels {train.channels} "
+                         "must start with them")
+    net = loaded.net.float().to(memory_format=torch.contiguous_format)
+    if len(train.channels) > len(loaded.channels):
+        net = widened_input(net, len(train.channels))
+    return net.train()  # float32; TrainingRun.start sets the memory format
+
+
+def widened_input(net: PlacementUNet, channels: int) -> PlacementUNet:
+    """`net` reading `channels` input planes: its first convolution gets zero weights for the new ones."""
+    first: torch.nn.Conv2d = net.down[0][0]
+    wider = torch.nn.Conv2d(channels, first.out_channels, first.kernel_size, padding=first.padding)
+    with torch.no_grad():
+        wider.weight.zero_()
+        wider.weight[:, : first.in_channels] = first.weight
+        wider.bias.copy_(first.bias)
+    net.down[0][0] = wider
+    return net
 
 
 def shippable_worker(saved: dict[str, Any]) -> dict[str, Any]:

@@ -30,7 +30,7 @@ from packing_sim.object_model import GEOMETRIES
 from packing_planner.geometry.landing import landing_height_maps
 from packing_planner.geometry.object_heightmaps import OrientedHeightmaps
 from packing_planner.learning.placement_net import PlacementUNet, bf16_supported
-from packing_planner.learning.student_inputs import CHANNELS, orientation_planes
+from packing_planner.learning.student_inputs import CHANNELS, KNOWN_CHANNELS, orientation_planes
 from packing_planner.learning.training_io import factor_at, read_checkpoint
 from packing_planner.policies.base import PlacementCandidates, PlacementChoice
 from packing_planner.policies.methods import PLACEMENTS, CheckpointError
@@ -51,6 +51,7 @@ class LoadedWorker:
     rank_prior: tuple[float, ...] = ()  # added to the score of HM's k-th candidate (distillation's rank_prior)
     object_geometry: str = "visual"  # the object heightmaps it was trained on (and plans with)
     resolution: int = 200  # box heightmap pixels a side it was trained at
+    channels: tuple[str, ...] = CHANNELS  # its input planes (student_inputs), in order
 
     def factor_at(self, resolution: int) -> int:
         """The factor that gives the trained working resolution (planes' pixel size) at another box resolution."""
@@ -63,11 +64,12 @@ def load_worker(path: Path) -> LoadedWorker:
     if not isinstance(saved, dict) or not {"model", "train_config", "channels"} <= set(saved):
         raise CheckpointError(f"worker checkpoint {path} is not a placement-worker checkpoint "
                               "(needs model, train_config, channels; write it with `packing train worker`)")
-    if tuple(saved["channels"]) != CHANNELS:
-        raise CheckpointError(f"worker checkpoint {path} was trained on input planes {tuple(saved['channels'])}, "
-                              f"this code builds {CHANNELS}: retrain it")
+    channels = tuple(str(name) for name in saved["channels"])
+    if not channels or not set(channels) <= set(KNOWN_CHANNELS):
+        raise CheckpointError(f"worker checkpoint {path} was trained on input planes {channels}, "
+                              f"this code builds {KNOWN_CHANNELS}: retrain it")
     train = saved["train_config"]
-    net = PlacementUNet(len(CHANNELS), int(train["width"]))
+    net = PlacementUNet(len(channels), int(train["width"]))
     try:
         net.load_state_dict({name: tensor.float() for name, tensor in saved["model"].items()})
     except RuntimeError as err:
@@ -82,7 +84,8 @@ def load_worker(path: Path) -> LoadedWorker:
     if geometry not in GEOMETRIES:
         raise CheckpointError(f"worker checkpoint {path} names object geometry {geometry!r}, not one of {GEOMETRIES}")
     return LoadedWorker(net, int(train["factor"]), int(train.get("candidates", 8)), bf16, Path(path),
-                        str(train.get("target", "choice")), prior, geometry, int(saved.get("box_resolution", 200)))
+                        str(train.get("target", "choice")), prior, geometry, int(saved.get("box_resolution", 200)),
+                        channels)
 
 
 def load_initial_worker(init: str, geometry: str) -> LoadedWorker:
@@ -157,7 +160,8 @@ class LearnedPlacement(HeightmapMinimization):
         orientations = list({id(c.heightmaps): c.heightmaps for c in choices}.values())
         slot = {id(o): i for i, o in enumerate(orientations)}
         landings = landing_height_maps(box_heightmap, [o.levels for o in orientations])
-        planes = torch.from_numpy(np.stack([orientation_planes(box_heightmap, o, landing, self._box, factor)
+        planes = torch.from_numpy(np.stack([orientation_planes(box_heightmap, o, landing, self._box, factor,
+                                                               self.worker.channels)
                                             for o, landing in zip(orientations, landings)]))
         if self.worker.bf16:
             planes = planes.to(memory_format=torch.channels_last)

@@ -211,11 +211,13 @@ class _Learners:
     candidates: int
     manager: QLearner | None = None
     manager_settings: LoadedManager | None = None  # the manager checkpoint it started from: factor, resolution, fit maps
+    channels: tuple[str, ...] = WORKER_CHANNELS  # the worker's input planes
 
     def policies(self, config: PackingConfig, epsilon: float, rng: np.random.Generator, bf16: bool) -> tuple:
         """(sequence, placement) of a rollout (epsilon > 0) or a validation episode (epsilon 0)."""
         worker = LoadedWorker(self.worker.net, self.factor, self.candidates, bf16, Path("(training)"), "q",
-                              object_geometry=config.heightmaps.object_geometry, resolution=config.box.resolution)
+                              object_geometry=config.heightmaps.object_geometry, resolution=config.box.resolution,
+                              channels=self.channels)
         placement = ExploringPlacement(config, worker, epsilon, rng)
         if self.manager is None:
             return BoundingBoxSequence(), placement
@@ -235,10 +237,11 @@ def _initial_learners(train: TrainQConfig, bf16: bool, config: PackingConfig) ->
     """The stage-1 (or a fresh) worker and, when asked for, the distilled manager."""
     if train.worker_init:
         stage1 = load_initial_worker(train.worker_init, config.heightmaps.object_geometry)
-        net, factor = stage1.net, stage1.factor
+        net, factor, channels = stage1.net, stage1.factor, stage1.channels
     else:
-        net, factor = PlacementUNet(len(WORKER_CHANNELS), train.width), train.factor
-    learners = _Learners(QLearner(_fast(net, bf16), candidate_scores, train.learning_rate), factor, train.candidates)
+        net, factor, channels = PlacementUNet(len(WORKER_CHANNELS), train.width), train.factor, WORKER_CHANNELS
+    learners = _Learners(QLearner(_fast(net, bf16), candidate_scores, train.learning_rate), factor, train.candidates,
+                         channels=channels)
     if train.manager_init:
         loaded = load_initial_manager(train.manager_init)
         learners.manager = QLearner(_fast(loaded.net, bf16), slot_scores, train.learning_rate)
@@ -306,7 +309,8 @@ def train_q(train: TrainQConfig, config: PackingConfig, models: Sequence[ObjectM
         rng.bit_generator.state = saved["numpy_rng"]
         torch.set_rng_state(saved["torch_rng"])
         episode, rows = int(saved["episode"]), saved["log"]
-    worker_buffer = ReplayBuffer(LabelledStates([], config, models, learners.factor, 1.0), train.replay_episodes)
+    worker_buffer = ReplayBuffer(LabelledStates([], config, models, learners.factor, 1.0, learners.channels),
+                                 train.replay_episodes)
     settings = learners.manager_settings
     manager_buffer = (ReplayBuffer(LabelledSequenceStates([], config, models, settings.factor, 1.0,
                                                           settings.fit_exponent),
@@ -378,7 +382,7 @@ def _save(out: Path, train: TrainQConfig, learners: _Learners, rng: np.random.Ge
     worker_config = {"width": learners.worker.net.head.in_channels, "factor": learners.factor,
                      "candidates": learners.candidates, "target": "q", "q_learning": asdict(train)}
     save_checkpoint(out / "worker.pt", {"model": half_precision(learners.worker.net.state_dict()),
-                                        "train_config": worker_config, "channels": WORKER_CHANNELS,
+                                        "train_config": worker_config, "channels": learners.channels,
                                         "object_geometry": config.heightmaps.object_geometry,
                                         "box_resolution": config.box.resolution, "episode": episode, "log": rows})
     if learners.manager is not None:

@@ -9,6 +9,15 @@ centred on a canvas of the same size (the paper's "crop and alignment").
 Heights are divided by the box height, so every plane lies in [0, 1]. A
 placement's centre pixel (row, col) at box resolution scores at
 (row // factor, col // factor).
+
+Two optional planes (a worker's checkpoint names the channels it was trained
+on) give the U-Net the object-aligned sums it cannot form for a shape it never
+saw: "support_mean", the mean box height under the object's footprint with its
+centre at each cell (with the landing plane: the gap under it, HM's term), and
+"ring_mean", the mean height of the cells just outside the footprint, walls
+counting as the lid (with the landing plane: how much of its sides would touch
+something, the side-contact teacher's term). Both are one correlation of the
+working-resolution box heightmap with the footprint (geometry.footprint_sums).
 """
 from __future__ import annotations
 
@@ -16,11 +25,14 @@ import numpy as np
 
 from packing_sim.config import BoxSpec
 
+from packing_planner.geometry.footprint_sums import footprint_mean, footprint_ring
 from packing_planner.geometry.pooling import downsample_max
 from packing_planner.geometry.landing import legal_mask
 from packing_planner.geometry.object_heightmaps import OrientedHeightmaps
 
-CHANNELS = ("box", "landing", "legal", "object_top", "object_bottom")
+CHANNELS = ("box", "landing", "legal", "object_top", "object_bottom")  # a worker's planes unless it names more
+CONTACT_CHANNELS = ("support_mean", "ring_mean")
+KNOWN_CHANNELS = CHANNELS + CONTACT_CHANNELS
 
 
 def working_shape(box: BoxSpec, factor: int) -> tuple[int, int]:
@@ -39,20 +51,30 @@ def canvas(image: np.ndarray, shape: tuple[int, int]) -> np.ndarray:
 
 
 def orientation_planes(
-    box_heightmap: np.ndarray, oriented: OrientedHeightmaps, landing: np.ndarray, box: BoxSpec, factor: int
+    box_heightmap: np.ndarray, oriented: OrientedHeightmaps, landing: np.ndarray, box: BoxSpec, factor: int,
+    channels: tuple[str, ...] = CHANNELS,
 ) -> np.ndarray:
-    """float32 (len(CHANNELS), *working_shape) input planes of one orientation; `landing` at box resolution."""
+    """float32 (len(channels), *working_shape) input planes of one orientation; `landing` at box resolution."""
+    unknown = [name for name in channels if name not in KNOWN_CHANNELS]
+    if unknown:
+        raise ValueError(f"unknown worker input channels {unknown}; known: {KNOWN_CHANNELS}")
     shape = working_shape(box, factor)
     legal = legal_mask(landing, oriented.height, box.height)
     reachable = np.where(np.isfinite(landing), landing, box.height)
     footprint = oriented.footprint
     bottom = np.where(footprint, oriented.bottom, 0.0)
-    planes = np.stack([
-        downsample_max(box_heightmap, factor),
-        downsample_max(reachable, factor),
-        downsample_max(legal.astype(np.float32), factor),
-        canvas(downsample_max(oriented.top, factor), shape),
-        canvas(downsample_max(bottom, factor), shape),
-    ])
-    planes[[0, 1, 3, 4]] /= np.float32(box.height)
-    return np.clip(planes, 0.0, 1.0).astype(np.float32)
+    coarse_box = downsample_max(box_heightmap, factor)
+    planes = {
+        "box": coarse_box,
+        "landing": downsample_max(reachable, factor),
+        "legal": downsample_max(legal.astype(np.float32), factor),
+        "object_top": canvas(downsample_max(oriented.top, factor), shape),
+        "object_bottom": canvas(downsample_max(bottom, factor), shape),
+    }
+    if any(name in CONTACT_CHANNELS for name in channels):
+        coarse_footprint = downsample_max(footprint.astype(np.float32), factor) > 0
+        planes["support_mean"] = footprint_mean(coarse_box, coarse_footprint, box.height)
+        planes["ring_mean"] = footprint_mean(coarse_box, footprint_ring(coarse_footprint), box.height)
+    stacked = np.stack([planes[name] for name in channels]).astype(np.float32)
+    stacked[[i for i, name in enumerate(channels) if name not in ("legal",)]] /= np.float32(box.height)
+    return np.clip(stacked, 0.0, 1.0).astype(np.float32)

@@ -22,7 +22,7 @@ from packing_sim.object_sets import with_collision
 from packing_planner.geometry.landing import landing_height_map
 from packing_planner.geometry.object_heightmaps import OrientedHeightmaps, instance_heightmaps
 from packing_planner.learning.label_shards import LabelDataError, ShardStates
-from packing_planner.learning.student_inputs import orientation_planes, working_shape
+from packing_planner.learning.student_inputs import CHANNELS, orientation_planes, working_shape
 from packing_planner.policies.physics_teachers import UNSTABLE_PENALTY
 from packing_planner.settings import PackingConfig
 
@@ -62,8 +62,9 @@ class LabelledStates(ShardStates):
 
     def __init__(
         self, paths: Sequence[Path], config: PackingConfig, models: Sequence[ObjectModel], factor: int,
-        temperature: float,
+        temperature: float, channels: tuple[str, ...] = CHANNELS,
     ) -> None:
+        self.channels = channels  # the input planes built (student_inputs)
         self.object_heightmaps = lru_cache(maxsize=512)(self._object_heightmaps)  # (name, scale) -> per orientation
         super().__init__(paths, config, models, factor, temperature)
 
@@ -93,7 +94,7 @@ class LabelledStates(ShardStates):
             raise LabelDataError(f"{self.where(index)}: orientations {missing} are not in the object's set (config differs)")
         planes = np.stack([
             orientation_planes(box_heightmap, by_index[k], landing_height_map(box_heightmap, by_index[k].levels),
-                               box, self.factor)
+                               box, self.factor, self.channels)
             for k in order
         ]).astype(np.float16)
         scores = a["score"][i][tried].astype(np.float64)

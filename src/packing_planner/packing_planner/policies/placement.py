@@ -4,12 +4,12 @@ from __future__ import annotations
 from dataclasses import fields, replace
 from typing import Sequence
 
-import cv2
 import numpy as np
 
 from packing_sim.config import BoxSpec
 
 from packing_planner.settings import HeuristicConfig, ObjectiveWeights
+from packing_planner.geometry.footprint_sums import footprint_ring
 from packing_planner.geometry.pooling import downsample_max
 from packing_planner.geometry.landing import footprint_corner, over_lid
 from packing_planner.geometry.object_heightmaps import OrientedHeightmaps
@@ -256,18 +256,12 @@ class ContactHM(HeightmapMinimization):
         for k in range(n):
             index = int(candidates.orientation[k])
             if index not in rings:
-                rings[index] = _ring(np.isfinite(pooled[index].bottom))
+                rings[index] = footprint_ring(np.isfinite(pooled[index].bottom))
             ring = rings[index]
             i, j = footprint_corner(int(candidates.row[k]), int(candidates.col[k]), pooled[index].bottom.shape)
             patch = walled[i : i + ring.shape[0], j : j + ring.shape[1]]  # the ring's corner in the padded box
             contact[k] = np.clip(patch[ring] - candidates.z[k], 0.0, heightmaps[index].height).sum()
         return candidates.score[:n] - self._heuristics.contact_weight * contact
-
-
-def _ring(footprint: np.ndarray) -> np.ndarray:
-    """The cells around a footprint (8-neighbours outside it), on the footprint's frame padded by one cell."""
-    padded = np.pad(footprint, 1)
-    return cv2.dilate(padded.astype(np.uint8), np.ones((3, 3), np.uint8)).astype(bool) & ~padded
 
 
 class StableHeightmapMinimization(HeightmapMinimization):
