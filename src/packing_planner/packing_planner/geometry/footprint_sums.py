@@ -1,4 +1,4 @@
-"""Sums of a heightmap over an object's footprint, or the ring around it, at every placement (numpy, OpenCV)."""
+"""Means of a heightmap over an object's footprint, or the ring around it, at every placement (numpy, OpenCV)."""
 from __future__ import annotations
 
 import cv2

@@ -11,10 +11,10 @@ placement's centre pixel (row, col) at box resolution scores at
 (row // factor, col // factor).
 
 Two optional planes (a worker's checkpoint names the channels it was trained
-on) give the U-Net the object-aligned sums it cannot form for a shape it never
-saw: "support_mean", the mean box height under the object's footprint with its
-centre at each cell (with the landing plane: the gap under it, HM's term), and
-"ring_mean", the mean height of the cells just outside the footprint, walls
+on) give the U-Net object-aligned means it would otherwise have to learn to
+form for every shape: "support_mean", the mean box height under the object's
+footprint with its centre at each cell (with the landing plane: the gap under
+it, HM's term), and "ring_mean", the mean height of the cells just outside the footprint, walls
 counting as the lid (with the landing plane: how much of its sides would touch
 something, the side-contact teacher's term). Both are one correlation of the
 working-resolution box heightmap with the footprint (geometry.footprint_sums).
@@ -76,5 +76,5 @@ def orientation_planes(
         planes["support_mean"] = footprint_mean(coarse_box, coarse_footprint, box.height)
         planes["ring_mean"] = footprint_mean(coarse_box, footprint_ring(coarse_footprint), box.height)
     stacked = np.stack([planes[name] for name in channels]).astype(np.float32)
-    stacked[[i for i, name in enumerate(channels) if name not in ("legal",)]] /= np.float32(box.height)
+    stacked[[i for i, name in enumerate(channels) if name != "legal"]] /= np.float32(box.height)
     return np.clip(stacked, 0.0, 1.0).astype(np.float32)
