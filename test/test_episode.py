@@ -608,3 +608,57 @@ def test_a_dead_node_ends_the_episode_but_a_refused_placement_only_skips_it(shap
     assert any(s["object_id"] == 7 and s["reason"].startswith("sim_node did not answer") for s in plan.skipped)
     refused = [s for s in plan.skipped if s["reason"].startswith("simulation failed")]
     assert refused and refused[0]["reason"] == "simulation failed: sim_node: apply_placement: broken mesh"
+
+
+def test_a_service_never_seen_gets_a_discovery_grace_and_a_known_one_only_its_timeout(monkeypatch):
+    pytest.importorskip("packing_msgs", reason="packing_msgs is not built; run scripts/build_interfaces.sh .venv")
+    import time
+
+    from packing_planner.ros import remote
+
+    class Client:
+        ready_after = float("inf")  # seconds after the first call when the service shows up
+
+        def __init__(self):
+            self.start = None
+
+        def service_is_ready(self):
+            self.start = self.start or time.monotonic()
+            return time.monotonic() - self.start > self.ready_after
+
+        def wait_for_service(self, timeout_sec):
+            time.sleep(timeout_sec)
+
+        def call_async(self, request):
+            return Answered()
+
+    class Answered:
+        """A future already answered."""
+
+        def add_done_callback(self, callback):
+            callback(self)
+
+        def exception(self):
+            return None
+
+        def result(self):
+            return "answer"
+
+    class Node:
+        def create_client(self, *_args, **_kwargs):
+            return Client()
+
+    monkeypatch.setattr(remote, "DISCOVERY_S", 0.4)
+    caller = remote.ServiceCaller(Node(), object, "packing/try_placement", "sim_node", timeout=0.1)
+    started = time.monotonic()
+    with pytest.raises(remote.RemoteCallError, match="sim_node is not running: .* within 0.4 s"):
+        caller.call(None)
+    assert time.monotonic() - started >= 0.4 and not caller.discovered
+    caller.client.ready_after = 0.2  # slower than the call's timeout, found within the grace
+    caller.client.start = None
+    assert caller.call(None) == "answer" and caller.discovered
+    caller.client.ready_after, caller.client.start = float("inf"), None
+    started = time.monotonic()
+    with pytest.raises(remote.RemoteCallError, match="within 0.1 s"):
+        caller.call(None)
+    assert time.monotonic() - started < 0.35

@@ -34,6 +34,7 @@ from packing_planner.evaluation.episode import EpisodeInterrupted, PlacementDeci
 
 POLL_S = 0.05  # how often a waiting call looks at its cancellation and deadline
 RESEND_S = 1.0  # after a failed call, an idempotent request without an answer by then is sent again
+DISCOVERY_S = 5.0  # the least a first call waits for its service to be discovered (DDS can be slow on busy cores)
 
 
 class RemoteCallError(EpisodeInterrupted):
@@ -87,7 +88,10 @@ class ServiceCaller:
     After a call that got no answer (the node died or hung), the next call
     starts from a new client, and an `idempotent` service's request is sent
     once more when the first copy gets no answer within RESEND_S: DDS may still
-    match the dead server and lose a request to a restarted node.
+    match the dead server and lose a request to a restarted node. Until its
+    service has been seen once, a call waits at least DISCOVERY_S for it, so a
+    short timeout (a physics trial's) does not mistake slow discovery for a
+    node that is not running.
     """
 
     def __init__(self, node: Any, service_type: Any, service_name: str, node_name: str, timeout: float,
@@ -102,6 +106,7 @@ class ServiceCaller:
         self.timeout_parameter = timeout_parameter  # the node parameter that sets `timeout` (for messages)
         self.calls = 0  # answered calls, and the wall seconds they took (see time_report)
         self.seconds = 0.0
+        self.discovered = False  # the service has been ready once
 
     def call(self, request: Any, timeout: float | None = None, cancellation: Cancellation | None = None) -> Any:
         """The response, or RemoteCallError when the service is missing or silent for `timeout` s.
@@ -116,13 +121,14 @@ class ServiceCaller:
             self._node.destroy_client(self.client)
             self.client = self._node.create_client(self._type, self.service_name, callback_group=self._group)
         start = time.monotonic()
+        available_within = timeout if self.discovered else max(timeout, DISCOVERY_S)
         while not self.client.service_is_ready():
-            if time.monotonic() - start > timeout:
-                raise RemoteCallError(
-                    f"{self.node_name} is not running: {self.service_name} was not available within {timeout:g} s"
-                )
+            if time.monotonic() - start > available_within:
+                raise RemoteCallError(f"{self.node_name} is not running: {self.service_name} was not available "
+                                      f"within {available_within:g} s")
             self.client.wait_for_service(timeout_sec=POLL_S)
             cancellation.check()
+        self.discovered = True
         answered = threading.Event()
         start = time.perf_counter()
         future = self.client.call_async(request)
