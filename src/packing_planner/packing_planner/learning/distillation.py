@@ -215,10 +215,10 @@ def _initial_net(train: TrainWorkerConfig, config: PackingConfig) -> PlacementUN
     if train.channels[: len(loaded.channels)] != loaded.channels:
         raise ValueError(f"init {loaded.path} reads channels {loaded.channels}; this run's channels {train.channels} "
                          "must start with them")
-    net = loaded.net.float().to(memory_format=torch.contiguous_format)
+    net = loaded.net
     if len(train.channels) > len(loaded.channels):
         net = widened_input(net, len(train.channels))
-    return net.train()  # float32; TrainingRun.start sets the memory format
+    return net.train()  # float32 as loaded; TrainingRun.start sets the memory format
 
 
 def widened_input(net: PlacementUNet, channels: int) -> PlacementUNet:

@@ -75,6 +75,6 @@ def orientation_planes(
         coarse_footprint = downsample_max(footprint.astype(np.float32), factor) > 0
         planes["support_mean"] = footprint_mean(coarse_box, coarse_footprint, box.height)
         planes["ring_mean"] = footprint_mean(coarse_box, footprint_ring(coarse_footprint), box.height)
-    stacked = np.stack([planes[name] for name in channels]).astype(np.float32)
+    stacked = np.stack([planes[name] for name in channels])
     stacked[[i for i, name in enumerate(channels) if name != "legal"]] /= np.float32(box.height)
     return np.clip(stacked, 0.0, 1.0).astype(np.float32)
