@@ -55,6 +55,8 @@ heuristics:
   stable_min_tilt: 0.2      # rad of tilt before the centre of mass leaves the support
   contact_candidates: 64    # hm-contact re-ranks this many of HM's best candidates
   contact_weight: 2.0       # hm-contact: HM score minus this times the side contact
+  contact_proposer: hm      # hm-contact re-ranks the best of this ranking: hm or hm-j (J's C and P after placement)
+  objective_candidates: 0   # hm-j keeps this many of its best candidates to label (0: all)
   teacher_candidates: 32    # HM-ranked candidates hm-check / hm-settled try in physics
   bestfit_candidates: 10    # objects (largest bounding box first) the bestfit sequence teacher scores
   bestfit_tolerance: 0.0    # ratios within this fraction of the best tie; the largest mesh volume goes first

@@ -14,6 +14,7 @@ log_every: 50
 checkpoint_minutes: 5.0
 validation_cases: 4         # training cases held out for validation
 candidates: 8               # HM candidates the trained worker re-ranks when it plans
+proposer: hm                # whose ranking gives them: hm or hm-j (as the labels' teacher's heuristics.contact_proposer)
 target: choice              # choice (the teacher's pick) or stability (each candidate's settled-stable flag)
 rank_prior: false           # choice only: add log(how often the teacher takes HM's k-th candidate) to logit k
 init: ""                    # a worker to start from ("default": the shipped checkpoint); "": a fresh network

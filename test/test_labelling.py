@@ -37,9 +37,10 @@ def test_labelling_writes_a_shard_per_case_and_a_rerun_labels_nothing(boxes, tmp
     assert again == summary
 
 
-def test_the_geometric_teacher_labels_its_contact_ranking_over_hms_first_candidates(boxes, tmp_path):
-    config = PackingConfig(heuristics=HeuristicConfig(contact_candidates=5))
-    summary = run_labelling(config, boxes, "all", cases=1, items=4, seed=3, teacher="bbox+hm-contact",
+@pytest.mark.parametrize("teacher", ["bbox+hm-contact", "bbox+hm-j"])
+def test_a_geometric_teacher_labels_its_ranking_over_hms_first_candidates(boxes, tmp_path, teacher):
+    config = PackingConfig(heuristics=HeuristicConfig(contact_candidates=5, objective_candidates=5))
+    summary = run_labelling(config, boxes, "all", cases=1, items=4, seed=3, teacher=teacher,
                             out=tmp_path, workers=1, progress=False)
     data = np.load(next((tmp_path / summary["folder"].split("/")[-1]).glob("case*.npz")))
     scored = np.isfinite(data["score"])
@@ -51,6 +52,7 @@ def test_a_method_that_keeps_no_candidate_scores_is_no_teacher():
     check_teacher("volume+hm-check")
     check_teacher("bestfit+hm")  # a sequence teacher: manager labels
     check_teacher("bbox+hm-contact")  # a geometric placement teacher: its contact scores are the labels
+    check_teacher("bbox+hm-j")  # another: its value losses over HM's first candidates
     with pytest.raises(ValueError, match="is no teacher"):
         check_teacher("bbox-hm")
 

@@ -173,7 +173,7 @@ def test_a_run_with_the_footprint_planes_starts_as_its_init_and_plans(labelled, 
     assert first.shape[1] == len(KNOWN_CHANNELS) and not first[:, len(CHANNELS):].any()
     empty = np.zeros(CONFIG.box.shape, np.float32)
     heightmaps = instance_heightmaps(ObjectInstance(0, models[1], 1.0), CONFIG)
-    planners = [LearnedPlacement(CONFIG.box, CONFIG.heuristics, worker) for worker in (wider, init)]
+    planners = [LearnedPlacement(CONFIG.box, CONFIG.heuristics, worker, CONFIG.objective) for worker in (wider, init)]
     choices = planners[1].choices(empty, heightmaps)
     planes, _ = planners[0].network_inputs(empty, choices)
     assert planes.shape[1] == len(KNOWN_CHANNELS) and planes[:, -1, 50, 50].abs().max() < 1e-6  # empty box, middle
@@ -203,6 +203,36 @@ def test_bbox_pp_plans_a_case_with_a_trained_checkpoint(labelled, tiny_checkpoin
         assert len(result.plan.placements) == 5
     finally:
         result.simulator.close()
+
+
+def test_a_worker_proposed_hm_js_candidates_re_ranks_hm_js_first(labelled, tiny_checkpoint, tmp_path):
+    """proposer hm-j (a student of hm-contact on hm-j's proposals): its candidates are hm-j's first, in its order."""
+    from packing_planner.geometry.object_heightmaps import instance_heightmaps
+    from packing_planner.learning.learned_placement import LearnedPlacement, load_worker
+    from packing_planner.policies.methods import CheckpointError
+    from packing_planner.policies.placement import ObjectiveGreedyHM
+    from packing_sim.object_model import ObjectInstance
+
+    models, _ = labelled
+    worker = dataclasses.replace(load_worker(tiny_checkpoint), proposer="hm-j")
+    planner = LearnedPlacement(CONFIG.box, CONFIG.heuristics, worker, CONFIG.objective)
+    box = np.zeros(CONFIG.box.shape, np.float32)
+    box[:60, :80] = 0.05
+    heightmaps = instance_heightmaps(ObjectInstance(0, models[0], 1.0), CONFIG)
+    tried = planner.choose(box, heightmaps).candidates
+    proposed = ObjectiveGreedyHM(CONFIG.box, CONFIG.heuristics, CONFIG.objective).choose(box, heightmaps).candidates
+    hm = LearnedPlacement(CONFIG.box, CONFIG.heuristics, load_worker(tiny_checkpoint), CONFIG.objective)
+    n = len(tried)
+    for name in ("orientation_index", "row", "col"):
+        np.testing.assert_array_equal(getattr(tried, name), getattr(proposed, name)[:n])
+    assert not np.array_equal(tried.row, hm.choose(box, heightmaps).candidates.row)  # not HM's first n
+    with pytest.raises(ValueError, match="proposer must be one of"):
+        TrainWorkerConfig(proposer="packit")
+    saved = torch.load(tiny_checkpoint, weights_only=False)
+    saved["train_config"]["proposer"] = "packit"
+    torch.save(saved, tmp_path / "foreign.pt")
+    with pytest.raises(CheckpointError, match="candidate proposer 'packit'"):
+        load_worker(tmp_path / "foreign.pt")
 
 
 def test_bad_worker_checkpoints_are_refused_naming_the_file(tiny_checkpoint, tmp_path, monkeypatch):
@@ -293,8 +323,8 @@ def test_the_rank_prior_is_the_teachers_pick_rate_by_hm_rank_and_the_worker_adds
     worker = load_worker(out / CHECKPOINT_NAME)
     assert len(worker.rank_prior) == len(prior) and np.all(np.isfinite(worker.rank_prior))
     assert load_worker(out / WEIGHTS_NAME).rank_prior == worker.rank_prior  # the shipped weights keep it
-    with_prior = LearnedPlacement(CONFIG.box, CONFIG.heuristics, worker)
-    without = LearnedPlacement(CONFIG.box, CONFIG.heuristics, dataclasses.replace(worker, rank_prior=()))
+    with_prior = LearnedPlacement(CONFIG.box, CONFIG.heuristics, worker, CONFIG.objective)
+    without = LearnedPlacement(CONFIG.box, CONFIG.heuristics, dataclasses.replace(worker, rank_prior=()), CONFIG.objective)
     empty = np.zeros(CONFIG.box.shape, np.float32)
     heightmaps = instance_heightmaps(ObjectInstance(0, models[0], 1.0), CONFIG)
     candidates, pooled = with_prior._candidates(empty, heightmaps)

@@ -39,6 +39,7 @@ from packing_sim.config import BoxSpec
 from packing_sim.object_model import ObjectInstance
 
 BOX = BoxSpec()
+WEIGHTS = PackingConfig().objective
 PX = BOX.pixel_size
 ORIENTATIONS = orientation_set(OrientationConfig())
 
@@ -157,7 +158,7 @@ def test_hm_choice_minimises_the_brute_force_heightmap_sum(tie_break):
 def test_hm_j_maximises_the_geometric_objective_after_placement_by_brute_force():
     """alpha C + beta P after placement, with C from the highest point and P from the heightmap sum."""
     rng = np.random.default_rng(3)
-    weights = PackingConfig().objective
+    weights = WEIGHTS
     policy = ObjectiveGreedyHM(SMALL_BOX, HeuristicConfig(hm_resolution=50, hm_tie_break=0.0), weights)
     hm = HeightmapMinimization(SMALL_BOX, HeuristicConfig(hm_resolution=50, hm_tie_break=0.0))
     area = SMALL_BOX.length * SMALL_BOX.width
@@ -179,6 +180,41 @@ def test_hm_j_maximises_the_geometric_objective_after_placement_by_brute_force()
     assert differs  # at least once it is not HM's choice
 
 
+def test_hm_j_keeps_its_first_candidates_with_their_value_losses():
+    """objective_candidates=n: its n best by value, best first (score 0), the others below; the same choice."""
+    rng = np.random.default_rng(5)
+    full = ObjectiveGreedyHM(SMALL_BOX, HeuristicConfig(hm_resolution=50), WEIGHTS)
+    head = ObjectiveGreedyHM(SMALL_BOX, HeuristicConfig(hm_resolution=50, objective_candidates=6), WEIGHTS)
+    for _ in range(3):
+        box_heightmap = random_blocks(rng, 5, 0.015)
+        objects = [random_object(rng, index) for index in range(3)]
+        every, choice = full.choose(box_heightmap, objects), head.choose(box_heightmap, objects)
+        ranked = choice.candidates
+        assert len(ranked) == 6 < len(every.candidates)
+        for name in ("orientation_index", "row", "col", "score"):
+            np.testing.assert_array_equal(getattr(ranked, name), getattr(every.candidates, name)[:6])
+        assert ranked.score[0] == 0.0 and np.all(np.diff(ranked.score) <= 0.0)
+        assert (choice.heightmaps.orientation.index, choice.row, choice.col) == (
+            ranked.orientation_index[0], ranked.row[0], ranked.col[0])
+    with pytest.raises(ValueError, match="objective_candidates"):
+        ObjectiveGreedyHM(SMALL_BOX, HeuristicConfig(objective_candidates=-1), WEIGHTS)
+
+
+def test_hm_contact_with_hm_js_proposals_re_ranks_hm_js_best():
+    """contact_proposer hm-j: the kept candidates are hm-j's first contact_candidates, in its order."""
+    rng = np.random.default_rng(6)
+    heuristics = HeuristicConfig(hm_resolution=50, contact_candidates=5, contact_proposer="hm-j")
+    contact = ContactHM(SMALL_BOX, heuristics, WEIGHTS)
+    objective = ObjectiveGreedyHM(SMALL_BOX, HeuristicConfig(hm_resolution=50), WEIGHTS)
+    box_heightmap = random_blocks(rng, 5, 0.015)
+    objects = [random_object(rng, index) for index in range(3)]
+    kept, proposed = contact.choose(box_heightmap, objects).candidates, objective.choose(box_heightmap, objects).candidates
+    for name in ("orientation_index", "row", "col"):
+        np.testing.assert_array_equal(getattr(kept, name), getattr(proposed, name)[:5])
+    with pytest.raises(ValueError, match="contact_proposer"):
+        ContactHM(SMALL_BOX, HeuristicConfig(contact_proposer="packit"), WEIGHTS)
+
+
 def test_hm_contact_prefers_a_slot_between_blocks_to_the_corner():
     """Two 10 cm blocks (rows 0-20, cols 80-90 and 100-110) leave a 10-pixel slot against the wall.
 
@@ -193,7 +229,7 @@ def test_hm_contact_prefers_a_slot_between_blocks_to_the_corner():
     oriented = cuboid(10, 10, 0.04)
     heuristics = HeuristicConfig(hm_resolution=200, contact_candidates=100_000, contact_weight=0.5)
     plain = HeightmapMinimization(BOX, heuristics).choose(box, [oriented])
-    contact = ContactHM(BOX, heuristics).choose(box, [oriented])
+    contact = ContactHM(BOX, heuristics, WEIGHTS).choose(box, [oriented])
     assert footprint_corner(plain.row, plain.col, (10, 10)) == (0, 0)
     assert footprint_corner(contact.row, contact.col, (10, 10)) == (0, 90)
     assert contact.z == 0.0
@@ -203,11 +239,11 @@ def test_hm_contact_prefers_a_slot_between_blocks_to_the_corner():
     best = int(np.argmax(kept.score))
     assert (kept.row[best], kept.col[best]) == (contact.row, contact.col)
     assert kept.score[best] > kept.score[0]
-    unweighted = ContactHM(BOX, HeuristicConfig(hm_resolution=200, contact_candidates=100_000, contact_weight=0.0))
+    unweighted = ContactHM(BOX, HeuristicConfig(hm_resolution=200, contact_candidates=100_000, contact_weight=0.0), WEIGHTS)
     same = unweighted.choose(box, [oriented])
     assert footprint_corner(same.row, same.col, (10, 10)) == (0, 0)
     with pytest.raises(ValueError, match="contact_weight"):
-        ContactHM(BOX, HeuristicConfig(contact_weight=-1.0))
+        ContactHM(BOX, HeuristicConfig(contact_weight=-1.0), WEIGHTS)
 
 
 def test_hm_breaks_ties_by_low_top_then_bottom_left():

@@ -64,6 +64,8 @@ class HeuristicConfig:
     stable_min_tilt: float = 0.2  # rad the object must tilt before its centre of mass leaves the support
     contact_candidates: int = 64  # hm-contact re-ranks this many of HM's best candidates
     contact_weight: float = 2.0  # hm-contact: HM score minus this times the side contact
+    contact_proposer: str = "hm"  # hm-contact re-ranks the best of this ranking: hm or hm-j
+    objective_candidates: int = 0  # hm-j keeps this many of its best candidates to label (0: all)
     teacher_candidates: int = 32  # HM-ranked candidates the physics teachers try in the simulator
     bestfit_candidates: int = 10  # objects (largest bounding box first) the bestfit sequence teacher scores
     bestfit_tolerance: float = 0.0  # bestfit: ratios within this fraction of the best tie; the largest volume wins

@@ -46,6 +46,7 @@ from packing_planner.learning.training_io import (
 )
 from packing_planner.learning.label_shards import shard_paths
 from packing_planner.learning.worker_data import SYMMETRIES, LabelledStates, WorkerSample
+from packing_planner.policies.placement import CONTACT_PROPOSERS
 from packing_planner.settings import PackingConfig
 
 CHECKPOINT_NAME = "checkpoint.pt"
@@ -70,6 +71,7 @@ class TrainWorkerConfig:
     checkpoint_minutes: float = 5.0
     validation_cases: int = 4  # training cases held out for validation (by case seed)
     candidates: int = 8  # HM candidates the trained worker re-ranks when it plans
+    proposer: str = "hm"  # whose ranking gives those candidates: hm or hm-j (the labels' teacher's contact_proposer)
     target: str = "choice"  # "choice" (the teacher's pick) or "stability" (each candidate's settled-stable flag)
     rank_prior: bool = False  # choice only: add log(how often the teacher takes HM's k-th candidate) to logit k
     init: str = ""  # a worker to start from ("default": the shipped checkpoint); "": a fresh network
@@ -80,6 +82,8 @@ class TrainWorkerConfig:
             raise ValueError(f"target must be 'choice' or 'stability', got {self.target!r}")
         if self.rank_prior and self.target != "choice":
             raise ValueError("rank_prior needs target 'choice' (it is a prior over the teacher's pick)")
+        if self.proposer not in CONTACT_PROPOSERS:
+            raise ValueError(f"proposer must be one of {', '.join(CONTACT_PROPOSERS)}, got {self.proposer!r}")
         unknown = [name for name in self.channels if name not in KNOWN_CHANNELS]
         if unknown or len(set(self.channels)) != len(self.channels) or not self.channels:
             raise ValueError(f"channels must be distinct names among {KNOWN_CHANNELS}, got {self.channels}")

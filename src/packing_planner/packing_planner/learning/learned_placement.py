@@ -1,7 +1,9 @@
 """The learned worker (`pp`): the U-Net re-ranks HM's best candidates.
 
 HM's search (all orientations at HM's resolution, legal placements only, exact
-landing height at box resolution) proposes its top `candidates` placements; the
+landing height at box resolution) proposes its top `candidates` placements (in
+HM's order, or by J's C and P after placement for a worker whose `proposer` is
+hm-j, as its teacher's were); the
 U-Net scores the planes of their orientations (student_inputs) and the
 highest-scored candidate is placed (its score plus the rank prior of a worker
 distilled with one), or, for a worker trained on the
@@ -34,8 +36,8 @@ from packing_planner.learning.student_inputs import CHANNELS, KNOWN_CHANNELS, or
 from packing_planner.learning.training_io import factor_at, read_checkpoint
 from packing_planner.policies.base import PlacementCandidates, PlacementChoice
 from packing_planner.policies.methods import PLACEMENTS, CheckpointError
-from packing_planner.policies.placement import HeightmapMinimization
-from packing_planner.settings import HeuristicConfig
+from packing_planner.policies.placement import CONTACT_PROPOSERS, HeightmapMinimization, proposed
+from packing_planner.settings import HeuristicConfig, ObjectiveWeights
 
 
 @dataclass(frozen=True)
@@ -52,6 +54,7 @@ class LoadedWorker:
     object_geometry: str = "visual"  # the object heightmaps it was trained on (and plans with)
     resolution: int = 200  # box heightmap pixels a side it was trained at
     channels: tuple[str, ...] = CHANNELS  # its input planes (student_inputs), in order
+    proposer: str = "hm"  # whose ranking gives the candidates it re-ranks: HM's or hm-j's (placement.proposed)
 
     def factor_at(self, resolution: int) -> int:
         """The factor that gives the trained working resolution (planes' pixel size) at another box resolution."""
@@ -83,9 +86,13 @@ def load_worker(path: Path) -> LoadedWorker:
     geometry = saved.get("object_geometry", "visual")
     if geometry not in GEOMETRIES:
         raise CheckpointError(f"worker checkpoint {path} names object geometry {geometry!r}, not one of {GEOMETRIES}")
+    proposer = str(train.get("proposer", "hm"))
+    if proposer not in CONTACT_PROPOSERS:
+        raise CheckpointError(f"worker checkpoint {path} names candidate proposer {proposer!r}, "
+                              f"not one of {CONTACT_PROPOSERS}")
     return LoadedWorker(net, int(train["factor"]), int(train.get("candidates", 8)), bf16, Path(path),
                         str(train.get("target", "choice")), prior, geometry, int(saved.get("box_resolution", 200)),
-                        channels)
+                        channels, proposer)
 
 
 def load_initial_worker(init: str, geometry: str) -> LoadedWorker:
@@ -110,14 +117,20 @@ def prior_logits(prior: Sequence[float], count: int) -> np.ndarray:
 
 
 class LearnedPlacement(HeightmapMinimization):
-    """The paper's placement planning module, scoring HM's top candidates (method `bbox-pp`)."""
+    """The paper's placement planning module, scoring HM's (or hm-j's) top candidates (method `bbox-pp`)."""
 
     name = "pp"
 
-    def __init__(self, box: BoxSpec, heuristics: HeuristicConfig, worker: LoadedWorker) -> None:
+    def __init__(self, box: BoxSpec, heuristics: HeuristicConfig, worker: LoadedWorker,
+                 weights: ObjectiveWeights) -> None:
         super().__init__(box, heuristics)
         self.worker = worker
         self.object_geometry = worker.object_geometry  # the episode builds its object heightmaps of this
+        self._weights = weights  # hm-j's ranking, for a worker whose proposer is hm-j
+
+    def _candidates(self, box_heightmap, heightmaps):
+        candidates, pooled = super()._candidates(box_heightmap, heightmaps)
+        return proposed(candidates, box_heightmap, self._box, self._factor, self._weights, self.worker.proposer), pooled
 
     def choose(self, box_heightmap: np.ndarray, heightmaps: Sequence[OrientedHeightmaps]) -> PlacementChoice | None:
         choices = self.choices(box_heightmap, heightmaps)
@@ -134,7 +147,7 @@ class LearnedPlacement(HeightmapMinimization):
         return replace(choices[best], score=float(scores[best]), candidates=tried)
 
     def choices(self, box_heightmap: np.ndarray, heightmaps: Sequence[OrientedHeightmaps]) -> list[PlacementChoice]:
-        """HM's first `worker.candidates` placements at box resolution, in HM's order (none if nothing is legal)."""
+        """The proposer's first `worker.candidates` placements at box resolution, in its order (none if nothing is legal)."""
         candidates, pooled = self._candidates(box_heightmap, heightmaps)
         return [self._refine(box_heightmap, heightmaps, pooled, candidates, k)
                 for k in range(min(self.worker.candidates, candidates.score.size))]
@@ -175,4 +188,4 @@ def build_placement(config: Any, seed: int, worker: LoadedWorker) -> LearnedPlac
     limit = config.heuristics.worker_candidates
     if limit:
         worker = replace(worker, candidates=min(limit, worker.candidates))
-    return LearnedPlacement(config.box, config.heuristics, worker)
+    return LearnedPlacement(config.box, config.heuristics, worker, config.objective)

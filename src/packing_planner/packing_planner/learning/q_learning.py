@@ -173,7 +173,7 @@ class ExploringPlacement(LearnedPlacement):
 
     def __init__(self, config: PackingConfig, worker: LoadedWorker, epsilon: float, rng: np.random.Generator
                  ) -> None:
-        super().__init__(config.box, config.heuristics, worker)
+        super().__init__(config.box, config.heuristics, worker, config.objective)
         self.epsilon, self.rng = epsilon, rng
 
     def pick(self, scores: np.ndarray) -> int:
@@ -212,12 +212,13 @@ class _Learners:
     manager: QLearner | None = None
     manager_settings: LoadedManager | None = None  # the manager checkpoint it started from: factor, resolution, fit maps
     channels: tuple[str, ...] = WORKER_CHANNELS  # the worker's input planes
+    proposer: str = "hm"  # whose ranking gives the worker its candidates (LoadedWorker.proposer)
 
     def policies(self, config: PackingConfig, epsilon: float, rng: np.random.Generator, bf16: bool) -> tuple:
         """(sequence, placement) of a rollout (epsilon > 0) or a validation episode (epsilon 0)."""
         worker = LoadedWorker(self.worker.net, self.factor, self.candidates, bf16, Path("(training)"), "q",
                               object_geometry=config.heightmaps.object_geometry, resolution=config.box.resolution,
-                              channels=self.channels)
+                              channels=self.channels, proposer=self.proposer)
         placement = ExploringPlacement(config, worker, epsilon, rng)
         if self.manager is None:
             return BoundingBoxSequence(), placement
@@ -237,11 +238,12 @@ def _initial_learners(train: TrainQConfig, bf16: bool, config: PackingConfig) ->
     """The stage-1 (or a fresh) worker and, when asked for, the distilled manager."""
     if train.worker_init:
         stage1 = load_initial_worker(train.worker_init, config.heightmaps.object_geometry)
-        net, factor, channels = stage1.net, stage1.factor, stage1.channels
+        net, factor, channels, proposer = stage1.net, stage1.factor, stage1.channels, stage1.proposer
     else:
-        net, factor, channels = PlacementUNet(len(WORKER_CHANNELS), train.width), train.factor, WORKER_CHANNELS
+        net, factor = PlacementUNet(len(WORKER_CHANNELS), train.width), train.factor
+        channels, proposer = WORKER_CHANNELS, "hm"
     learners = _Learners(QLearner(_fast(net, bf16), candidate_scores, train.learning_rate), factor, train.candidates,
-                         channels=channels)
+                         channels=channels, proposer=proposer)
     if train.manager_init:
         loaded = load_initial_manager(train.manager_init)
         learners.manager = QLearner(_fast(loaded.net, bf16), slot_scores, train.learning_rate)
@@ -380,7 +382,8 @@ def _save(out: Path, train: TrainQConfig, learners: _Learners, rng: np.random.Ge
                                             "torch_rng": torch.get_rng_state(), "episode": episode, "log": rows,
                                             "train_config": asdict(train)})
     worker_config = {"width": learners.worker.net.head.in_channels, "factor": learners.factor,
-                     "candidates": learners.candidates, "target": "q", "q_learning": asdict(train)}
+                     "candidates": learners.candidates, "proposer": learners.proposer, "target": "q",
+                     "q_learning": asdict(train)}
     save_checkpoint(out / "worker.pt", {"model": half_precision(learners.worker.net.state_dict()),
                                         "train_config": worker_config, "channels": learners.channels,
                                         "object_geometry": config.heightmaps.object_geometry,

@@ -96,8 +96,10 @@ PLACEMENTS: dict[str, PolicyKind[PlacementPolicy]] = {
     "random-legal": PolicyKind(lambda config, seed, model: RandomLegalPlacement(config.box, seed + 1)),
     "hm": PolicyKind(lambda config, seed, model: HeightmapMinimization(config.box, config.heuristics)),
     "stable-hm": PolicyKind(lambda config, seed, model: StableHeightmapMinimization(config.box, config.heuristics)),
-    "hm-j": PolicyKind(lambda config, seed, model: ObjectiveGreedyHM(config.box, config.heuristics, config.objective)),
-    "hm-contact": PolicyKind(lambda config, seed, model: ContactHM(config.box, config.heuristics), teacher=True),
+    "hm-j": PolicyKind(lambda config, seed, model: ObjectiveGreedyHM(config.box, config.heuristics, config.objective),
+                       teacher=True),
+    "hm-contact": PolicyKind(lambda config, seed, model: ContactHM(config.box, config.heuristics, config.objective),
+                             teacher=True),
     "packit": PolicyKind(lambda config, seed, model: PackItPlacement(config.box)),
     "hm-check": PolicyKind(lambda config, seed, model: CheckedHM(config.box, config.heuristics), needs_simulator=True),
     "hm-settled": PolicyKind(

@@ -188,32 +188,70 @@ class HeightmapMinimization:
         return PlacementChoice(heightmaps[index], row, col, z, -float(candidates.score[k]))
 
 
+CONTACT_PROPOSERS = ("hm", "hm-j")  # whose ranking gives hm-contact its candidates
+
+
+def objective_values(candidates: CoarseCandidates, box_heightmap: np.ndarray, box: BoxSpec, factor: int,
+                     weights: ObjectiveWeights) -> np.ndarray:
+    """alpha / (box area x highest point) + beta / (volume under the heightmap) after each coarse candidate.
+
+    J's C and P share the packed volume V + v, the same for every candidate of
+    one object, so this ranks candidates as alpha C + beta P after placement.
+    """
+    area = box.length * box.width
+    coarse_pixel_area = area / (box_heightmap.size / factor**2)
+    highest = np.maximum(float(np.max(box_heightmap)), candidates.top)
+    return weights.alpha / (area * highest) + weights.beta / (candidates.height_sum * coarse_pixel_area)
+
+
+def by_objective(candidates: CoarseCandidates, values: np.ndarray) -> CoarseCandidates:
+    """The candidates by value, best first (HM's order breaks ties)."""
+    order = np.lexsort((np.arange(values.size), -values))
+    return CoarseCandidates(*(getattr(candidates, f.name)[order] for f in fields(CoarseCandidates)))
+
+
+def proposed(candidates: CoarseCandidates, box_heightmap: np.ndarray, box: BoxSpec, factor: int,
+             weights: ObjectiveWeights, proposer: str) -> CoarseCandidates:
+    """HM's candidates in the proposer's order: HM's own ("hm") or by objective_values ("hm-j")."""
+    if proposer == "hm" or candidates.score.size == 0:
+        return candidates
+    return by_objective(candidates, objective_values(candidates, box_heightmap, box, factor, weights))
+
+
+def first_candidates(candidates: CoarseCandidates, n: int) -> CoarseCandidates:
+    """The first n candidates (all of them when n is 0)."""
+    return CoarseCandidates(*(getattr(candidates, f.name)[: n or None] for f in fields(CoarseCandidates)))
+
+
 class ObjectiveGreedyHM(HeightmapMinimization):
     """HM's search ranked by the geometric part of J after placement instead of the heightmap sum.
 
-    J's C and P share the packed volume V + v, the same for every candidate of
-    one object, so ranking by alpha C + beta P after placement is ranking by
-    alpha / (box area x highest point) + beta / (volume under the heightmap):
-    no free parameter. HM's score breaks ties. It differs from HM where a
+    Ranking by alpha C + beta P after placement (objective_values) has no
+    free parameter. HM's score breaks ties. It differs from HM where a
     placement that adds little volume would raise the highest point (C).
+    The choice keeps its first `heuristics.objective_candidates` (0: all)
+    with the teacher's scores (value / best value - 1, higher is better):
+    what a student learns from.
     """
 
     name = "hm-j"
 
     def __init__(self, box: BoxSpec, heuristics: HeuristicConfig, weights: ObjectiveWeights) -> None:
         super().__init__(box, heuristics)
+        if heuristics.objective_candidates < 0:
+            raise ValueError(f"heuristics.objective_candidates must be >= 0, got {heuristics.objective_candidates}")
         self._weights = weights
 
     def _candidates(self, box_heightmap, heightmaps):
         candidates, pooled = super()._candidates(box_heightmap, heightmaps)
-        if candidates.score.size == 0:
-            return candidates, pooled
-        area = self._box.length * self._box.width
-        coarse_pixel_area = area / (box_heightmap.size / self._factor**2)
-        highest = np.maximum(float(np.max(box_heightmap)), candidates.top)
-        value = self._weights.alpha / (area * highest) + self._weights.beta / (candidates.height_sum * coarse_pixel_area)
-        order = np.lexsort((candidates.score, -value))
-        return CoarseCandidates(*(getattr(candidates, f.name)[order] for f in fields(CoarseCandidates))), pooled
+        return proposed(candidates, box_heightmap, self._box, self._factor, self._weights, "hm-j"), pooled
+
+    def _ranking(self, box_heightmap, heightmaps, candidates: CoarseCandidates, pooled
+                 ) -> tuple[CoarseCandidates, int]:
+        """Its first objective_candidates with their value losses (lower is better); the first is the choice."""
+        head = first_candidates(candidates, self._heuristics.objective_candidates)
+        values = objective_values(head, box_heightmap, self._box, self._factor, self._weights)
+        return replace(head, score=1.0 - values / values[0]), 0
 
 
 class ContactHM(HeightmapMinimization):
@@ -227,23 +265,33 @@ class ContactHM(HeightmapMinimization):
     The best by HM's score minus `heuristics.contact_weight` times it is
     the choice, which keeps those candidates in HM's order with the
     teacher's scores (minus HM's score plus the weighted contact, higher is
-    better): what a student learns from.
+    better): what a student learns from. With `heuristics.contact_proposer`
+    "hm-j" the candidates are hm-j's best (by J's C and P after placement)
+    instead of HM's.
     """
 
     name = "hm-contact"
 
-    def __init__(self, box: BoxSpec, heuristics: HeuristicConfig) -> None:
+    def __init__(self, box: BoxSpec, heuristics: HeuristicConfig, weights: ObjectiveWeights) -> None:
         super().__init__(box, heuristics)
         if heuristics.contact_weight < 0 or heuristics.contact_candidates < 1:
             raise ValueError(f"heuristics.contact_weight must be >= 0 and heuristics.contact_candidates >= 1, got "
                              f"{heuristics.contact_weight} and {heuristics.contact_candidates}")
+        if heuristics.contact_proposer not in CONTACT_PROPOSERS:
+            raise ValueError(f"heuristics.contact_proposer must be one of {', '.join(CONTACT_PROPOSERS)}, got "
+                             f"{heuristics.contact_proposer!r}")
+        self._weights = weights
+
+    def _candidates(self, box_heightmap, heightmaps):
+        candidates, pooled = super()._candidates(box_heightmap, heightmaps)
+        return proposed(candidates, box_heightmap, self._box, self._factor, self._weights,
+                        self._heuristics.contact_proposer), pooled
 
     def _ranking(self, box_heightmap, heightmaps, candidates: CoarseCandidates, pooled
                  ) -> tuple[CoarseCandidates, int]:
         """HM's first contact_candidates with their contact scores, and the best of them."""
         scores = self._contact_scores(box_heightmap, heightmaps, candidates, pooled)
-        head = replace(CoarseCandidates(*(getattr(candidates, f.name)[: scores.size] for f in fields(CoarseCandidates))),
-                       score=scores)
+        head = replace(first_candidates(candidates, scores.size), score=scores)
         return head, int(np.lexsort((np.arange(scores.size), scores))[0])
 
     def _contact_scores(self, box_heightmap, heightmaps, candidates, pooled) -> np.ndarray:
