@@ -3,7 +3,7 @@
 pool:
   sources: [random_urdfs]
   random_urdfs_skip: 60
-  pybullet_random_urdfs: 140
+  pybullet_random_urdfs: 139  # 060-199: 168 fails the mesh checks, and 140 would take 200, a held-out blob
 heightmaps:
   object_geometry: collision
 heuristics:

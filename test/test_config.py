@@ -74,13 +74,15 @@ def test_every_shipped_packing_config_loads(name):
     assert isinstance(load_config(ROOT / "config" / name), PackingConfig)
 
 
-def test_the_wide_training_pool_holds_none_of_the_held_out_blobs():
-    wide = load_config(ROOT / "config" / "wide_pool.yaml").pool
+@pytest.mark.parametrize("name", ["wide_pool.yaml", "wide_pool_collision.yaml", "wide_pool_hm_j.yaml",
+                                  "validation_blobs.yaml", "validation_blobs_hm_j.yaml"])
+def test_training_and_validation_pools_hold_none_of_the_held_out_blobs(name):
+    pool = load_config(ROOT / "config" / name).pool
     held_out = load_config(ROOT / "config" / "held_out_meshes.yaml").pool
-    assert wide.pybullet_random_urdfs > PackingConfig().pool.pybullet_random_urdfs
+    assert pool.pybullet_random_urdfs > 0
     # the pool takes blobs in folder order until it has enough, passing over broken ones (pybullet_data's
     # folder 168), so one folder of margin keeps the last one below the held-out folders
-    assert wide.random_urdfs_skip + wide.pybullet_random_urdfs + 1 <= held_out.random_urdfs_skip
+    assert pool.random_urdfs_skip + pool.pybullet_random_urdfs + 1 <= held_out.random_urdfs_skip
 
 
 # configs that copy sections of others (one --config per run): each copied section must stay its source's
@@ -88,6 +90,11 @@ _COPIED_SECTIONS = {
     "held_out_meshes_bestfit05.yaml": {"pool": "held_out_meshes.yaml", "heuristics": "bestfit_volume05.yaml"},
     "held_out_collision_objects.yaml": {"pool": "held_out_meshes.yaml", "heightmaps": "collision_objects.yaml"},
     "wide_pool.yaml": {"heuristics": "bestfit_volume05.yaml"},
+    "wide_pool_hm_j.yaml": {"pool": "wide_pool_collision.yaml", "heightmaps": "collision_objects.yaml",
+                            "heuristics": "contact_proposed_by_hm_j.yaml"},
+    "validation_blobs_hm_j.yaml": {"pool": "validation_blobs.yaml", "heightmaps": "validation_blobs.yaml",
+                                   "heuristics": "contact_proposed_by_hm_j.yaml"},
+    "contact_proposed_by_hm_j.yaml": {"heightmaps": "collision_objects.yaml"},
 }
 
 
