@@ -103,3 +103,10 @@ def test_combined_configs_copy_their_sources_sections_unchanged(name):
     combined = load_config(ROOT / "config" / name)
     for section, source in _COPIED_SECTIONS[name].items():
         assert getattr(combined, section) == getattr(load_config(ROOT / "config" / source), section), section
+
+
+@pytest.mark.parametrize("heuristics, message", [({"contact_proposer": "packit"}, "contact_proposer"),
+                                                 ({"objective_candidates": -1}, "objective_candidates")])
+def test_bad_candidate_proposals_are_config_errors(heuristics, message):
+    with pytest.raises(ConfigError, match=message):
+        config_from_dict({"heuristics": heuristics})

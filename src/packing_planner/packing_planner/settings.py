@@ -96,6 +96,12 @@ class PackingConfig(SceneConfig):
         if self.heuristics.worker_candidates < 0:
             raise ConfigError(f"heuristics.worker_candidates={self.heuristics.worker_candidates} must be 0 (the "
                               "worker's own count) or the number of HM candidates the worker re-ranks")
+        if self.heuristics.contact_proposer not in ("hm", "hm-j"):
+            raise ConfigError(f"heuristics.contact_proposer={self.heuristics.contact_proposer!r} must be 'hm' or 'hm-j' "
+                              "(whose best candidates hm-contact re-ranks)")
+        if self.heuristics.objective_candidates < 0:
+            raise ConfigError(f"heuristics.objective_candidates={self.heuristics.objective_candidates} must be 0 (all) "
+                              "or the number of hm-j's best candidates it keeps")
         if not math.isfinite(self.heuristics.manager_volume_bias):
             raise ConfigError(f"heuristics.manager_volume_bias={self.heuristics.manager_volume_bias} must be finite")
 
