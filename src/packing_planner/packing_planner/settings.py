@@ -51,6 +51,9 @@ class HeightmapConfig:
                              f"got {self.object_geometry!r}")
 
 
+CONTACT_PROPOSERS = ("hm", "hm-j")  # whose ranking gives hm-contact (and a learned worker) its candidates
+
+
 @dataclass(frozen=True)
 class HeuristicConfig:
     """Settings of the heuristic placement policies."""
@@ -96,9 +99,9 @@ class PackingConfig(SceneConfig):
         if self.heuristics.worker_candidates < 0:
             raise ConfigError(f"heuristics.worker_candidates={self.heuristics.worker_candidates} must be 0 (the "
                               "worker's own count) or the number of HM candidates the worker re-ranks")
-        if self.heuristics.contact_proposer not in ("hm", "hm-j"):
-            raise ConfigError(f"heuristics.contact_proposer={self.heuristics.contact_proposer!r} must be 'hm' or 'hm-j' "
-                              "(whose best candidates hm-contact re-ranks)")
+        if self.heuristics.contact_proposer not in CONTACT_PROPOSERS:
+            raise ConfigError(f"heuristics.contact_proposer={self.heuristics.contact_proposer!r} must be one of "
+                              f"{', '.join(CONTACT_PROPOSERS)} (whose best candidates hm-contact re-ranks)")
         if self.heuristics.objective_candidates < 0:
             raise ConfigError(f"heuristics.objective_candidates={self.heuristics.objective_candidates} must be 0 (all) "
                               "or the number of hm-j's best candidates it keeps")

@@ -46,8 +46,7 @@ from packing_planner.learning.training_io import (
 )
 from packing_planner.learning.label_shards import shard_paths
 from packing_planner.learning.worker_data import SYMMETRIES, LabelledStates, WorkerSample
-from packing_planner.policies.placement import CONTACT_PROPOSERS
-from packing_planner.settings import PackingConfig
+from packing_planner.settings import CONTACT_PROPOSERS, PackingConfig
 
 CHECKPOINT_NAME = "checkpoint.pt"
 WEIGHTS_NAME = "worker.pt"  # what ships: float16 weights, config, rank prior and geometry (no optimizer state)

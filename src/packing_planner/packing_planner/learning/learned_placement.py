@@ -36,8 +36,8 @@ from packing_planner.learning.student_inputs import CHANNELS, KNOWN_CHANNELS, or
 from packing_planner.learning.training_io import factor_at, read_checkpoint
 from packing_planner.policies.base import PlacementCandidates, PlacementChoice
 from packing_planner.policies.methods import PLACEMENTS, CheckpointError
-from packing_planner.policies.placement import CONTACT_PROPOSERS, HeightmapMinimization, proposed
-from packing_planner.settings import HeuristicConfig, ObjectiveWeights
+from packing_planner.policies.placement import HeightmapMinimization, proposed
+from packing_planner.settings import CONTACT_PROPOSERS, HeuristicConfig, ObjectiveWeights
 
 
 @dataclass(frozen=True)

@@ -8,7 +8,7 @@ import numpy as np
 
 from packing_sim.config import BoxSpec
 
-from packing_planner.settings import HeuristicConfig, ObjectiveWeights
+from packing_planner.settings import CONTACT_PROPOSERS, HeuristicConfig, ObjectiveWeights
 from packing_planner.geometry.footprint_sums import footprint_ring
 from packing_planner.geometry.pooling import downsample_max
 from packing_planner.geometry.landing import footprint_corner, over_lid
@@ -188,9 +188,6 @@ class HeightmapMinimization:
         return PlacementChoice(heightmaps[index], row, col, z, -float(candidates.score[k]))
 
 
-CONTACT_PROPOSERS = ("hm", "hm-j")  # whose ranking gives hm-contact its candidates
-
-
 def objective_values(candidates: CoarseCandidates, box_heightmap: np.ndarray, box: BoxSpec, factor: int,
                      weights: ObjectiveWeights) -> np.ndarray:
     """alpha / (box area x highest point) + beta / (volume under the heightmap) after each coarse candidate.
@@ -204,10 +201,14 @@ def objective_values(candidates: CoarseCandidates, box_heightmap: np.ndarray, bo
     return weights.alpha / (area * highest) + weights.beta / (candidates.height_sum * coarse_pixel_area)
 
 
-def by_objective(candidates: CoarseCandidates, values: np.ndarray) -> CoarseCandidates:
-    """The candidates by value, best first (HM's order breaks ties)."""
-    order = np.lexsort((np.arange(values.size), -values))
-    return CoarseCandidates(*(getattr(candidates, f.name)[order] for f in fields(CoarseCandidates)))
+def objective_order(values: np.ndarray) -> np.ndarray:
+    """Candidate indices by value, best first (HM's order breaks ties)."""
+    return np.lexsort((np.arange(values.size), -values))
+
+
+def candidates_at(candidates: CoarseCandidates, rows: np.ndarray | slice) -> CoarseCandidates:
+    """The candidates at `rows` (an index array or a slice), in that order."""
+    return CoarseCandidates(*(getattr(candidates, f.name)[rows] for f in fields(CoarseCandidates)))
 
 
 def proposed(candidates: CoarseCandidates, box_heightmap: np.ndarray, box: BoxSpec, factor: int,
@@ -215,12 +216,7 @@ def proposed(candidates: CoarseCandidates, box_heightmap: np.ndarray, box: BoxSp
     """HM's candidates in the proposer's order: HM's own ("hm") or by objective_values ("hm-j")."""
     if proposer == "hm" or candidates.score.size == 0:
         return candidates
-    return by_objective(candidates, objective_values(candidates, box_heightmap, box, factor, weights))
-
-
-def first_candidates(candidates: CoarseCandidates, n: int) -> CoarseCandidates:
-    """The first n candidates (all of them when n is 0)."""
-    return CoarseCandidates(*(getattr(candidates, f.name)[: n or None] for f in fields(CoarseCandidates)))
+    return candidates_at(candidates, objective_order(objective_values(candidates, box_heightmap, box, factor, weights)))
 
 
 class ObjectiveGreedyHM(HeightmapMinimization):
@@ -242,16 +238,13 @@ class ObjectiveGreedyHM(HeightmapMinimization):
             raise ValueError(f"heuristics.objective_candidates must be >= 0, got {heuristics.objective_candidates}")
         self._weights = weights
 
-    def _candidates(self, box_heightmap, heightmaps):
-        candidates, pooled = super()._candidates(box_heightmap, heightmaps)
-        return proposed(candidates, box_heightmap, self._box, self._factor, self._weights, "hm-j"), pooled
-
     def _ranking(self, box_heightmap, heightmaps, candidates: CoarseCandidates, pooled
                  ) -> tuple[CoarseCandidates, int]:
-        """Its first objective_candidates with their value losses (lower is better); the first is the choice."""
-        head = first_candidates(candidates, self._heuristics.objective_candidates)
-        values = objective_values(head, box_heightmap, self._box, self._factor, self._weights)
-        return replace(head, score=1.0 - values / values[0]), 0
+        """Its first objective_candidates by value with their value losses (lower is better), and the best."""
+        values = objective_values(candidates, box_heightmap, self._box, self._factor, self._weights)
+        order = objective_order(values)[: self._heuristics.objective_candidates or None]
+        best = int(order[0])
+        return replace(candidates_at(candidates, order), score=1.0 - values[order] / values[best]), best
 
 
 class ContactHM(HeightmapMinimization):
@@ -291,7 +284,7 @@ class ContactHM(HeightmapMinimization):
                  ) -> tuple[CoarseCandidates, int]:
         """HM's first contact_candidates with their contact scores, and the best of them."""
         scores = self._contact_scores(box_heightmap, heightmaps, candidates, pooled)
-        head = replace(first_candidates(candidates, scores.size), score=scores)
+        head = replace(candidates_at(candidates, slice(scores.size)), score=scores)
         return head, int(np.lexsort((np.arange(scores.size), scores))[0])
 
     def _contact_scores(self, box_heightmap, heightmaps, candidates, pooled) -> np.ndarray:
