@@ -48,6 +48,35 @@ def test_a_geometric_teacher_labels_its_ranking_over_hms_first_candidates(boxes,
     assert np.all(data["taken"] == np.argmax(np.where(scored, data["score"], -np.inf), axis=1))
 
 
+def test_a_visiting_placement_places_while_the_teacher_ranks_its_candidates(boxes, tmp_path):
+    from packing_planner.learning.label_shards import shard_paths
+    from packing_planner.learning.labelling import Visitor
+
+    config = PackingConfig(heuristics=HeuristicConfig(contact_candidates=5))
+    kwargs = dict(set_name="all", cases=1, items=4, seed=3, teacher="bbox+hm-contact", workers=1, progress=False)
+    own = run_labelling(config, boxes, out=tmp_path / "own", **kwargs)
+    visitor = Visitor.resolve("random-legal", role="placement")
+    visited = run_labelling(config, boxes, out=tmp_path / "visited", visitor=visitor, **kwargs)
+    assert visited["visit"] == "random-legal" and visited["states"] == own["states"] == 4
+    mine, theirs = np.load(shard_paths(own["folder"])[0]), np.load(shard_paths(visited["folder"])[0])
+    assert np.array_equal(mine["score"][0], theirs["score"][0])  # the empty box: the teacher's own ranking
+    assert np.all(np.isfinite(theirs["score"]).sum(axis=1) == 5)  # every visited state ranked by the teacher
+    assert not np.array_equal(mine["box_heightmap"], theirs["box_heightmap"])  # the visitor, not the teacher, placed
+    key = (shard_paths(visited["folder"])[0].parent / "key.json").read_text()
+    assert '"visit_placement": "random-legal"' in key
+
+
+def test_a_visiting_placement_needs_a_placement_teacher_that_ranks_without_physics():
+    from packing_planner.learning.labelling import Visitor
+
+    visitor = Visitor.resolve("random-legal", role="placement")
+    check_teacher("bbox+hm-contact", visitor)
+    with pytest.raises(ValueError, match="ranks without physics"):
+        check_teacher("bbox+hm-check", visitor)
+    with pytest.raises(ValueError, match="needs a placement teacher"):
+        check_teacher("bestfit+hm", visitor)
+
+
 def test_a_method_that_keeps_no_candidate_scores_is_no_teacher():
     check_teacher("volume+hm-check")
     check_teacher("bestfit+hm")  # a sequence teacher: manager labels
@@ -87,3 +116,18 @@ def test_the_physics_sequence_teacher_labels_in_the_simulator_and_packs_its_best
     data = np.load(shard_paths(summary["folder"])[0])
     assert summary["states"] == len(data["chosen"]) > 0
     assert np.array_equal(np.argmax(data["score"], axis=1), data["chosen"])  # what it packed is its best
+
+
+@pytest.mark.parametrize("arguments, message", [
+    (["--worker-checkpoint", "w.pt"], "give --visit-placement too"),
+    (["--visit", "random", "--visit-placement", "random-legal"], "give one visiting policy"),
+    (["--visit-placement", "pp", "--worker-checkpoint", "missing.pt"], "missing.pt not found"),
+    (["--visit-placement", "random-legal", "--teacher", "bbox+hm-check"], "ranks without physics"),
+])
+def test_label_refuses_a_visiting_placement_it_cannot_use_before_any_work(arguments, message, monkeypatch, capsys):
+    from packing_planner import cli
+
+    monkeypatch.setattr(cli, "_load", lambda *args: pytest.fail("objects were loaded before the check"))
+    teacher = [] if "--teacher" in arguments else ["--teacher", "bbox+hm-contact"]
+    assert cli.main(["label", *teacher, *arguments]) == 2
+    assert message in capsys.readouterr().err

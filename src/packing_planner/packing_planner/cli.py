@@ -211,9 +211,16 @@ def cmd_label(args: argparse.Namespace) -> int:
     from packing_planner.learning.labelling import Visitor, check_teacher, run_labelling
 
     config = _config(args)
-    visitor = Visitor.resolve(args.visit, args.manager_checkpoint) if args.visit else None
     if args.manager_checkpoint and not args.visit:
         raise ValueError("--manager-checkpoint is the visiting policy's (--visit sp); give --visit too")
+    if args.worker_checkpoint and not args.visit_placement:
+        raise ValueError("--worker-checkpoint is the visiting placement policy's (--visit-placement pp); "
+                         "give --visit-placement too")
+    if args.visit and args.visit_placement:
+        raise ValueError("give one visiting policy: --visit (a sequence) or --visit-placement (a placement)")
+    visitor = (Visitor.resolve(args.visit, args.manager_checkpoint) if args.visit else
+               Visitor.resolve(args.visit_placement, args.worker_checkpoint, role="placement")
+               if args.visit_placement else None)
     check_teacher(args.teacher, visitor)
     _pool, models = _load(config, args)
     summary = run_labelling(config, models, args.set, args.cases, args.items, args.seed, args.teacher, args.out,
@@ -469,6 +476,11 @@ def build_parser() -> argparse.ArgumentParser:
                    help="a sequence policy (e.g. sp) that packs while the sequence teacher scores every state it "
                         "reaches (DAgger's labels)")
     p.add_argument("--manager-checkpoint", help="checkpoint of a learned --visit policy (default: the shipped one)")
+    p.add_argument("--visit-placement", metavar="PLACEMENT",
+                   help="a placement policy (e.g. pp) that places while the placement teacher (hm-contact) ranks "
+                        "its candidates in every state it reaches (DAgger's labels for the worker)")
+    p.add_argument("--worker-checkpoint",
+                   help="checkpoint of a learned --visit-placement policy (default: the shipped one)")
     _add_backend(p)
     _add_common(p)
     p.set_defaults(func=cmd_label)

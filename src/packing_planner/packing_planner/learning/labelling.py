@@ -14,10 +14,12 @@ benchmark's test cases); every decision it makes becomes one labelled state.
   id: their views are recomputed when training), the teacher's score per slot
   (-inf where it scored none), the slot packed and the step's reward terms.
 
-With a visiting sequence policy (`visit`, e.g. a learned manager) the
-visitor chooses what is packed while the teacher scores every state it
-reaches: DAgger's labels, states the student visits with the teacher's
-scores (manager teachers only).
+With a visiting policy the visitor acts while the teacher scores every
+state it reaches: DAgger's labels, states the student visits with the
+teacher's scores. A visiting sequence policy (e.g. a learned manager) chooses
+what is packed under a sequence teacher; a visiting placement policy (e.g.
+the learned worker) places under a geometric placement teacher, which then
+only ranks its candidates.
 
 Which kind a teacher writes follows from the teacher. One shard per case,
 OUT/<key>/case<NNNN>.npz, written atomically; the key hashes the config, the
@@ -31,7 +33,7 @@ import multiprocessing
 import os
 import tempfile
 from concurrent.futures import ProcessPoolExecutor, as_completed
-from dataclasses import dataclass, field
+from dataclasses import dataclass, field, replace
 from pathlib import Path
 from typing import Any, Sequence
 
@@ -49,7 +51,9 @@ from packing_planner.evaluation.cases import prepare_case
 from packing_planner.evaluation.episode import PolicyPlacer, StepAction, case_heightmaps, run_episode
 from packing_planner.evaluation.rewards import StepReward
 from packing_planner.evaluation.shards import shard_inputs
-from packing_planner.policies.base import PlacementDecider, PlacementTrials, SequencePolicy
+from packing_planner.geometry.object_heightmaps import OrientedHeightmaps
+from packing_planner.policies.base import (PlacementChoice, PlacementDecider, PlacementPolicy, PlacementTrials,
+                                           SequencePolicy)
 from packing_planner.policies.methods import PLACEMENTS, SEQUENCES, PolicyKind, make_method, method_parts, policy_factory
 from packing_planner.policies.state import PackingState
 from packing_planner.settings import PackingConfig
@@ -144,29 +148,64 @@ class VisitedSequence:
         return self.visitor.rank(state)
 
 
+@dataclass
+class VisitedPlacement:
+    """Places where the visitor chooses while the teacher ranks its candidates in every state (DAgger).
+
+    The choice carries the teacher's candidates and scores, so the state is
+    labelled with them; `taken` marks the visitor's choice among them."""
+
+    teacher: PlacementPolicy
+    visitor: PlacementPolicy
+
+    @property
+    def name(self) -> str:
+        return self.visitor.name
+
+    def choose(self, box_heightmap: np.ndarray, maps: list[OrientedHeightmaps]) -> PlacementChoice | None:
+        ranked = self.teacher.choose(box_heightmap, maps)
+        choice = self.visitor.choose(box_heightmap, maps)
+        if choice is None or ranked is None:
+            return choice
+        return replace(choice, candidates=ranked.candidates)
+
+
+_ROLES = {"sequence": SEQUENCES, "placement": PLACEMENTS}
+
+
 @dataclass(frozen=True)
 class Visitor:
-    """A sequence policy that visits the states a manager teacher labels, and the checkpoint it loads."""
+    """A policy (role "sequence" or "placement") that visits the states a teacher labels, and its checkpoint."""
 
     name: str
     checkpoint: str | None = None
+    role: str = "sequence"
 
     @classmethod
-    def resolve(cls, name: str, checkpoint: str | Path | None = None) -> Visitor:
+    def resolve(cls, name: str, checkpoint: str | Path | None = None, role: str = "sequence") -> Visitor:
         """The visitor `name` with the checkpoint it would load (the shipped one by default), read once to check it."""
-        factory = policy_factory("sequence", SEQUENCES, name, checkpoint)
-        factory.load()  # CheckpointError naming the file: missing, unreadable or not a manager
-        return cls(name, str(factory.checkpoint) if factory.checkpoint else None)
+        factory = policy_factory(role, _ROLES[role], name, checkpoint)
+        factory.load()  # CheckpointError naming the file: missing, unreadable or of the other role
+        return cls(name, str(factory.checkpoint) if factory.checkpoint else None, role)
 
     def key(self) -> dict[str, str]:
         """What identifies this visitor in a shard key."""
-        return {"visit": self.name, **({"visit_version": file_digest(self.checkpoint)[:12]} if self.checkpoint else {})}
+        prefix = "visit" if self.role == "sequence" else "visit_placement"
+        version = {f"{prefix}_version": file_digest(self.checkpoint)[:12]} if self.checkpoint else {}
+        return {prefix: self.name, **version}
+
+    def _built(self, config: PackingConfig, seed: int) -> Any:
+        if self not in _visitor_factories:
+            _visitor_factories[self] = policy_factory(self.role, _ROLES[self.role], self.name, self.checkpoint)
+        return _visitor_factories[self](config, seed)
 
     def sequence(self, teacher: Any, config: PackingConfig, seed: int) -> VisitedSequence:
-        """The visitor for one episode wrapped around the teacher's sequence policy."""
-        if self not in _visitor_factories:
-            _visitor_factories[self] = policy_factory("sequence", SEQUENCES, self.name, self.checkpoint)
-        return VisitedSequence(teacher, _visitor_factories[self](config, seed))
+        """The visiting sequence policy for one episode wrapped around the teacher's."""
+        return VisitedSequence(teacher, self._built(config, seed))
+
+    def placement(self, teacher: PlacementPolicy, config: PackingConfig, seed: int) -> VisitedPlacement:
+        """The visiting placement policy for one episode wrapped around the teacher's."""
+        return VisitedPlacement(teacher, self._built(config, seed))
 
 
 def _labels_candidates(kind: PolicyKind) -> bool:
@@ -189,9 +228,20 @@ def teacher_role(teacher: str) -> str:
 
 def check_teacher(teacher: str, visitor: Visitor | None = None) -> None:
     """Fail before any work when `teacher` keeps no scores a student can learn from (or cannot score a visitor)."""
-    if teacher_role(teacher) != MANAGER and visitor is not None:
+    role = teacher_role(teacher)
+    if visitor is None:
+        return
+    if visitor.role == "sequence" and role != MANAGER:
         raise ValueError(f"a visiting sequence policy ({visitor.name!r}) needs a sequence teacher (manager labels); "
                          f"{teacher!r} is a placement teacher")
+    if visitor.role == "placement":
+        if role != WORKER:
+            raise ValueError(f"a visiting placement policy ({visitor.name!r}) needs a placement teacher (worker "
+                             f"labels); {teacher!r} is a sequence teacher")
+        placement = method_parts(teacher)[1]
+        if PLACEMENTS[placement].needs_simulator:
+            raise ValueError(f"a visiting placement policy ({visitor.name!r}) needs a teacher that ranks without "
+                             f"physics (hm-contact, hm-j); {placement!r} places by trying its candidates")
 
 
 def label_inputs(config: PackingConfig, models: Sequence[ObjectModel], set_name: str, items: int, seed: int,
@@ -288,8 +338,10 @@ def _label_rows(case: list[ObjectInstance], case_seed: int, teacher: str, set_na
     simulator: PackingSimulator = _worker["simulator"]
     heightmaps, _ = case_heightmaps(case, config)
     sequence, policy = make_method(teacher, config, seed=case_seed)
-    if visitor is not None:
+    if visitor is not None and visitor.role == "sequence":
         sequence = visitor.sequence(sequence, config, case_seed)
+    elif visitor is not None:
+        policy = visitor.placement(policy, config, case_seed)
     recorder = SequenceRecorder(sequence) if teacher_role(teacher) == MANAGER else WorkerRecorder()
     simulator.reset()
     placer = PolicyPlacer(policy, heightmaps, config.box.pixel_size, trials=simulator)
@@ -316,7 +368,7 @@ def run_labelling(
     """Label `cases` training cases (seeds seed..seed+cases-1 of the training stream); skips finished shards.
 
     `backend` "ray": the cases are Ray tasks (see evaluation.ray_backend), their shards written here.
-    `visitor`: a sequence policy that packs while the (sequence) teacher scores its states."""
+    `visitor`: a sequence (placement) policy that packs (places) while the teacher scores its states."""
     check_teacher(teacher, visitor)
     folder = shard_folder(out, label_inputs(config, models, set_name, items, seed, teacher, visitor))
     paths = {case: folder / f"case{case:04d}.npz" for case in range(cases)}
