@@ -165,9 +165,9 @@ class VisitedPlacement:
     def choose(self, box_heightmap: np.ndarray, maps: list[OrientedHeightmaps]) -> PlacementChoice | None:
         ranked = self.teacher.choose(box_heightmap, maps)
         choice = self.visitor.choose(box_heightmap, maps)
-        if choice is None or ranked is None:
-            return choice
-        return replace(choice, candidates=ranked.candidates)
+        if choice is None:
+            return None
+        return replace(choice, candidates=ranked.candidates if ranked is not None else None)  # None: no label
 
 
 _ROLES = {"sequence": SEQUENCES, "placement": PLACEMENTS}
