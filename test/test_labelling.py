@@ -66,6 +66,19 @@ def test_a_visiting_placement_places_while_the_teacher_ranks_its_candidates(boxe
     assert '"visit_placement": "random-legal"' in key
 
 
+def test_a_visited_state_the_teacher_cannot_rank_keeps_the_visitors_placement_without_a_label():
+    from types import SimpleNamespace
+
+    from packing_planner.learning.labelling import VisitedPlacement
+    from packing_planner.policies.base import PlacementChoice
+
+    choice = PlacementChoice(heightmaps=None, row=3, col=4, z=0.0, score=1.0, candidates="the visitor's own")
+    teacher = SimpleNamespace(choose=lambda box, maps: None)
+    visitor = SimpleNamespace(name="pp", choose=lambda box, maps: choice)
+    placed = VisitedPlacement(teacher, visitor).choose(None, [])
+    assert (placed.row, placed.col, placed.candidates) == (3, 4, None)  # placed as the visitor chose, no label
+
+
 def test_a_visiting_placement_needs_a_placement_teacher_that_ranks_without_physics():
     from packing_planner.learning.labelling import Visitor
 
