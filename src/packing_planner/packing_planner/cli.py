@@ -218,9 +218,11 @@ def cmd_label(args: argparse.Namespace) -> int:
                          "give --visit-placement too")
     if args.visit and args.visit_placement:
         raise ValueError("give one visiting policy: --visit (a sequence) or --visit-placement (a placement)")
-    visitor = (Visitor.resolve(args.visit, args.manager_checkpoint) if args.visit else
-               Visitor.resolve(args.visit_placement, args.worker_checkpoint, role="placement")
-               if args.visit_placement else None)
+    visitor = None
+    if args.visit:
+        visitor = Visitor.resolve(args.visit, args.manager_checkpoint)
+    elif args.visit_placement:
+        visitor = Visitor.resolve(args.visit_placement, args.worker_checkpoint, role="placement")
     check_teacher(args.teacher, visitor)
     _pool, models = _load(config, args)
     summary = run_labelling(config, models, args.set, args.cases, args.items, args.seed, args.teacher, args.out,

@@ -194,18 +194,15 @@ class Visitor:
         version = {f"{prefix}_version": file_digest(self.checkpoint)[:12]} if self.checkpoint else {}
         return {prefix: self.name, **version}
 
-    def _built(self, config: PackingConfig, seed: int) -> Any:
+    def around(self, sequence: Any, placement: PlacementPolicy, config: PackingConfig, seed: int
+               ) -> tuple[Any, PlacementPolicy]:
+        """The teacher's (sequence, placement) policies for one episode, this visitor wrapped around its role's."""
         if self not in _visitor_factories:
             _visitor_factories[self] = policy_factory(self.role, _ROLES[self.role], self.name, self.checkpoint)
-        return _visitor_factories[self](config, seed)
-
-    def sequence(self, teacher: Any, config: PackingConfig, seed: int) -> VisitedSequence:
-        """The visiting sequence policy for one episode wrapped around the teacher's."""
-        return VisitedSequence(teacher, self._built(config, seed))
-
-    def placement(self, teacher: PlacementPolicy, config: PackingConfig, seed: int) -> VisitedPlacement:
-        """The visiting placement policy for one episode wrapped around the teacher's."""
-        return VisitedPlacement(teacher, self._built(config, seed))
+        visitor = _visitor_factories[self](config, seed)
+        if self.role == "sequence":
+            return VisitedSequence(sequence, visitor), placement
+        return sequence, VisitedPlacement(placement, visitor)
 
 
 def _labels_candidates(kind: PolicyKind) -> bool:
@@ -338,10 +335,8 @@ def _label_rows(case: list[ObjectInstance], case_seed: int, teacher: str, set_na
     simulator: PackingSimulator = _worker["simulator"]
     heightmaps, _ = case_heightmaps(case, config)
     sequence, policy = make_method(teacher, config, seed=case_seed)
-    if visitor is not None and visitor.role == "sequence":
-        sequence = visitor.sequence(sequence, config, case_seed)
-    elif visitor is not None:
-        policy = visitor.placement(policy, config, case_seed)
+    if visitor is not None:
+        sequence, policy = visitor.around(sequence, policy, config, case_seed)
     recorder = SequenceRecorder(sequence) if teacher_role(teacher) == MANAGER else WorkerRecorder()
     simulator.reset()
     placer = PolicyPlacer(policy, heightmaps, config.box.pixel_size, trials=simulator)
