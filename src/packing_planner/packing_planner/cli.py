@@ -211,6 +211,8 @@ def cmd_label(args: argparse.Namespace) -> int:
     from packing_planner.learning.labelling import Visitor, check_teacher, run_labelling
 
     config = _config(args)
+    if args.stability_of:
+        return _label_stability(args, config)
     if args.manager_checkpoint and not args.visit:
         raise ValueError("--manager-checkpoint is the visiting policy's (--visit sp); give --visit too")
     if args.worker_checkpoint and not args.visit_placement:
@@ -234,11 +236,31 @@ def cmd_label(args: argparse.Namespace) -> int:
     return 0
 
 
+def _label_stability(args: argparse.Namespace, config: PackingConfig) -> int:
+    """`packing label --stability-of METHOD`: the stability critic's labels (physics outcomes, no teacher)."""
+    from packing_planner.learning.stability_labels import run_stability_labelling
+
+    if args.visit or args.visit_placement or args.manager_checkpoint or args.worker_checkpoint:
+        raise ValueError("--stability-of labels the method's own placements: give no --visit, --visit-placement "
+                         "or checkpoint flags with it")
+    if args.backend != "local":
+        raise ValueError("--stability-of runs on local worker processes only (--backend local)")
+    _pool, models = _load(config, args)
+    summary = run_stability_labelling(config, models, args.set, args.cases, args.items, args.seed, args.stability_of,
+                                      args.out, checks=args.checks, workers=args.workers)
+    print(f"{summary['labels']} tried placements ({summary['stable']} stable) from {summary['cases']} training "
+          f"cases of {summary['method']} in {summary['folder']}")
+    return 0
+
+
 def cmd_train(args: argparse.Namespace) -> int:
     """Train a learned policy: distil a teacher (worker stage 1, manager) or Q-learning (worker-q, joint)."""
     from packing_sim.config import load_config as load_section
 
-    if args.role == "manager":
+    if args.role == "critic":
+        from packing_planner.learning.stability_training import TrainCriticConfig as TrainConfig
+        from packing_planner.learning.stability_training import train_critic as train_function
+    elif args.role == "manager":
         from packing_planner.learning.manager_training import TrainManagerConfig as TrainConfig
         from packing_planner.learning.manager_training import train_manager as train_function
     elif args.role in ("worker-q", "joint"):
@@ -265,6 +287,12 @@ def cmd_train(args: argparse.Namespace) -> int:
               f"{last.get('validation_objects')}, J {last.get('validation_objective')} (HM: "
               f"{last.get('hm_validation_objects')}, {last.get('hm_validation_objective')}); checkpoint, weights, "
               f"log.csv and curve.png in {train.out}")
+        return 0
+    if args.role == "critic":
+        print(f"step {last.get('step')}: train loss {last.get('train_loss', float('nan')):.4f}, unstable placements "
+              f"flagged {last.get('validation_recall', float('nan')):.2f} (precision "
+              f"{last.get('validation_precision', float('nan')):.2f}); checkpoint, critic.pt, log.csv and curve.png "
+              f"in {train.out}")
         return 0
     print(f"step {last.get('step')}: train loss {last.get('train_loss', float('nan')):.4f}, validation agreement "
           f"{last.get('validation_agreement', float('nan')):.3f}; checkpoint, log.csv and curve.png in {train.out}")
@@ -483,14 +511,19 @@ def build_parser() -> argparse.ArgumentParser:
                         "its candidates in every state it reaches (DAgger's labels for the worker)")
     p.add_argument("--worker-checkpoint",
                    help="checkpoint of a learned --visit-placement policy (default: the shipped one)")
+    p.add_argument("--stability-of", metavar="METHOD",
+                   help="instead of a teacher's labels: METHOD (e.g. sp+pp) packs, and in every state the placements "
+                        "of its first --checks ranked objects are tried in physics (the stability critic's labels)")
+    p.add_argument("--checks", type=int, default=5, help="objects tried per state with --stability-of")
     _add_backend(p)
     _add_common(p)
     p.set_defaults(func=cmd_label)
 
     p = sub.add_parser("train", help="train a learned policy: distil a teacher's labels (worker, manager), "
                                      "Q-learning of the worker from its stage-1 weights (worker-q) or of the "
-                                     "manager and the worker together (joint)")
-    p.add_argument("role", choices=("worker", "worker-q", "manager", "joint"))
+                                     "manager and the worker together (joint), or the stability critic on "
+                                     "physics outcomes (critic)")
+    p.add_argument("role", choices=("worker", "worker-q", "manager", "joint", "critic"))
     p.add_argument("--config", help="training YAML (default: config/train_ROLE.yaml's values)")
     p.add_argument("--packing-config", help="packing YAML the labels were made with (default: built-in)")
     p.add_argument("--resume", action="store_true", help="continue from the checkpoint in the output folder")

@@ -274,7 +274,10 @@ def _step(
 
 def _rank(sequence: SequencePolicy | TrialSequencePolicy, state: PackingState, simulator: EpisodeSimulator,
           decisions: StepDecisions) -> list[ObjectInstance]:
-    """The sequence policy's ranking; one that checks objects in physics tries their placements in the simulator."""
+    """The sequence policy's ranking; one that checks objects in physics tries their placements in the simulator,
+    one that judges their placements (sp-critic) gets the step's placements."""
+    if hasattr(sequence, "rank_with_placements"):
+        return sequence.rank_with_placements(state, decisions)
     if not hasattr(sequence, "rank_with_trials"):
         return sequence.rank(state)
     if not hasattr(simulator, "try_place"):

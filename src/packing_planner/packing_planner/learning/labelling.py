@@ -293,6 +293,11 @@ def write_shard(path: Path, rows: Sequence[dict[str, Any]], case_seed: int) -> N
             "col": padded("col", -1, np.int16),
             "taken": np.array([r["taken"] for r in rows], dtype=np.int64),
         }
+    save_arrays(path, arrays)
+
+
+def save_arrays(path: Path, arrays: dict[str, np.ndarray]) -> None:
+    """A compressed npz written atomically: a stopped run never leaves half a shard."""
     path.parent.mkdir(parents=True, exist_ok=True)
     handle, temporary = tempfile.mkstemp(dir=path.parent, suffix=".npz.tmp")
     os.close(handle)
@@ -305,11 +310,17 @@ def write_shard(path: Path, rows: Sequence[dict[str, Any]], case_seed: int) -> N
             os.remove(temporary)
 
 
-def _init_worker(config: PackingConfig, threads: int | None = None) -> None:
+def init_worker(config: PackingConfig, threads: int | None = None) -> None:
+    """A labelling worker process: its share of the cores, the config and its own simulator."""
     exit_with_parent()
     share_cores(threads)
     _worker["config"] = config
     _worker["simulator"] = PackingSimulator(config.box, config.sim)
+
+
+def worker_setup() -> tuple[PackingConfig, PackingSimulator]:
+    """This labelling worker's config and simulator (init_worker's)."""
+    return _worker["config"], _worker["simulator"]
 
 
 def _label_case(case: list[ObjectInstance], case_seed: int, teacher: str, set_name: str, path: Path,
@@ -324,15 +335,14 @@ def _label_task(case: list[ObjectInstance], case_seed: int, teacher: str, set_na
                 config: PackingConfig, visitor: Visitor | None = None) -> list[dict[str, Any]]:
     """A Ray task: one case's labelled rows (the driver writes the shard)."""
     if _worker.get("config") != config:
-        _init_worker(config)
+        init_worker(config)
     return _label_rows(case, case_seed, teacher, set_name, visitor)
 
 
 def _label_rows(case: list[ObjectInstance], case_seed: int, teacher: str, set_name: str,
                 visitor: Visitor | None = None) -> list[dict[str, Any]]:
     """Pack one case with the teacher (or the visitor, the teacher scoring) in this worker's simulator."""
-    config: PackingConfig = _worker["config"]
-    simulator: PackingSimulator = _worker["simulator"]
+    config, simulator = worker_setup()
     heightmaps, _ = case_heightmaps(case, config)
     sequence, policy = make_method(teacher, config, seed=case_seed)
     if visitor is not None:
@@ -383,7 +393,7 @@ def run_labelling(
             map_on_ray(_label_task, jobs, finished, ray_address)
         elif pending:
             count = max(1, min(workers, len(pending)))
-            with ProcessPoolExecutor(count, mp_context=context, initializer=_init_worker,
+            with ProcessPoolExecutor(count, mp_context=context, initializer=init_worker,
                                      initargs=(config, threads_per_worker(count))) as pool:
                 futures = []
                 for case in pending:  # prepared one at a time, so the workers start on the first at once

@@ -50,6 +50,7 @@ class PolicyKind(Generic[P]):
     build: Callable[[PackingConfig, int, Any], P]  # model: what load returned, None for a heuristic
     load: Callable[[Path], Any] | None = None  # reads a checkpoint file; None: a heuristic (takes none)
     needs_simulator: bool = False  # checks its choices in physics: needs a simulator that tries placements
+    needs_placements: bool = False  # judges the episode's placements of its objects (no select_object alone)
     teacher: bool = False  # keeps scores a student is distilled from: per object (sequence), per candidate (placement)
     shipped: Path | None = None  # the committed checkpoint a learned policy loads when given none
 
@@ -89,6 +90,9 @@ SEQUENCES: dict[str, PolicyKind[SequencePolicy]] = {
     "sp-check": PolicyKind(_learned("learned_sequence", "build_checked_sequence"),
                            load=_learned("learned_sequence", "load_manager"), shipped=SHIPPED / "manager.pt",
                            needs_simulator=True),
+    "sp-critic": PolicyKind(_learned("learned_check", "build_critic_sequence"),
+                            load=_learned("learned_check", "load_checked_manager"), shipped=SHIPPED / "manager.pt",
+                            needs_placements=True),
 }
 
 PLACEMENTS: dict[str, PolicyKind[PlacementPolicy]] = {
@@ -115,8 +119,8 @@ def node_placements() -> dict[str, PolicyKind[PlacementPolicy]]:
 
 
 def node_sequences() -> dict[str, PolicyKind[SequencePolicy]]:
-    """The sequence policies that need no simulator (select_object's; a plan may name any)."""
-    return {name: kind for name, kind in SEQUENCES.items() if not kind.needs_simulator}
+    """The sequence policies that need neither a simulator nor placements (select_object's; a plan may name any)."""
+    return {name: kind for name, kind in SEQUENCES.items() if not (kind.needs_simulator or kind.needs_placements)}
 
 DEFAULT_METHOD = "sp-check+hm-contact"  # demo, nodes, CLI: above every heuristic in objects and J (README)
 

@@ -218,8 +218,19 @@ class CheckedSequence:
                 for key in unstable:
                     if key in self.scores:
                         self.scores[key] -= UNSTABLE_PENALTY
-                rest = [obj for obj in ranked if obj is not instance]
-                return ([instance] + [obj for obj in rest if obj.instance_id not in unstable]
-                        + [obj for obj in rest if obj.instance_id in unstable])
+                return checked_ranking(ranked, instance, unstable)
             unstable.append(instance.instance_id)
         return ranked
+
+
+def checked_ranking(ranked: list[ObjectInstance], stable: ObjectInstance | None,
+                    unstable: Sequence[int]) -> list[ObjectInstance]:
+    """A ranking after its first objects were checked: the first stable one, the unchecked, the unstable last.
+
+    `stable` None (none of the checked was stable): the ranking as it was.
+    """
+    if stable is None:
+        return ranked
+    rest = [obj for obj in ranked if obj is not stable]
+    return ([stable] + [obj for obj in rest if obj.instance_id not in unstable]
+            + [obj for obj in rest if obj.instance_id in unstable])

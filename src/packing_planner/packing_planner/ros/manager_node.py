@@ -215,8 +215,9 @@ class ManagerNode(Node):
         )
         if self.sequence_name in SEQUENCES and self.sequence_name not in node_sequences():
             raise UnknownMethodError(
-                f"sequence_policy {self.sequence_name!r} checks objects in physics, which select_object has no "
-                f"scene for: use one of {', '.join(node_sequences())} (a plan may still name it)"
+                f"sequence_policy {self.sequence_name!r} checks the placements of its objects (in physics or with "
+                f"the stability critic), which select_object has none of: use one of {', '.join(node_sequences())} "
+                "(a plan may still name it)"
             )
         self.sequences = NodePolicies("sequence", SEQUENCES, self.sequence_name, checkpoint)
         self.sequence_policy = self.sequences.factory(self.sequence_name)(self.config, 0)
