@@ -22,10 +22,9 @@ import torch
 from packing_sim.object_model import ObjectInstance
 
 from packing_planner.learning.learned_sequence import LearnedSequence, LoadedManager, load_manager
-from packing_planner.learning.placement_net import bf16_supported
 from packing_planner.learning.stability_inputs import CHANNELS, centred_view, decision_planes
 from packing_planner.learning.stability_net import StabilityNet
-from packing_planner.learning.training_io import factor_at, read_checkpoint
+from packing_planner.learning.training_io import factor_at, inference_net, read_checkpoint
 from packing_planner.policies.base import PlacementDecider
 from packing_planner.policies.methods import CheckpointError
 from packing_planner.policies.sequence_teachers import HeightmapLookup, checked_ranking
@@ -67,15 +66,8 @@ def load_critic(path: Path) -> LoadedCritic:
         raise CheckpointError(f"stability critic {path} was trained on planes {tuple(saved.get('channels', ()))}, "
                               f"this code builds {CHANNELS}: retrain it")
     train = saved["train_config"]
-    net = StabilityNet(len(CHANNELS), int(train["width"]))
-    try:
-        net.load_state_dict({name: tensor.float() if tensor.is_floating_point() else tensor
-                             for name, tensor in saved["model"].items()})
-    except RuntimeError as err:
-        raise CheckpointError(f"stability critic {path} does not fit a critic of width {train['width']}: "
-                              f"{str(err).splitlines()[0]}") from err
-    bf16 = bf16_supported()
-    net = net.eval().to(memory_format=torch.channels_last) if bf16 else net.eval()
+    net, bf16 = inference_net(StabilityNet(len(CHANNELS), int(train["width"])), saved,
+                              f"stability critic {path} does not fit a critic of width {train['width']}")
     return LoadedCritic(net, int(train["factor"]), float(train["threshold"]), bf16, Path(path),
                         int(saved.get("box_resolution", 200)), int(train.get("view", 0)))
 

@@ -26,8 +26,7 @@ from packing_planner.learning.manager_data import slot_ranks
 from packing_planner.learning.manager_inputs import (CHANNELS, FIT_CHANNELS, FitShape, assemble, fit_shapes,
                                                      state_planes, view_planes)
 from packing_planner.learning.manager_net import ManagerNet, folded
-from packing_planner.learning.placement_net import bf16_supported
-from packing_planner.learning.training_io import factor_at, read_checkpoint
+from packing_planner.learning.training_io import factor_at, inference_net, read_checkpoint
 from packing_planner.policies.methods import SEQUENCES, CheckpointError
 from packing_planner.policies.state import PackingState, top_k_by_bbox
 from packing_planner.policies.sequence_teachers import CheckedSequence
@@ -67,15 +66,8 @@ def load_manager(path: Path) -> LoadedManager:
         raise CheckpointError(f"manager checkpoint {path} was trained on input planes {tuple(saved['channels'])}, "
                               f"this code builds {CHANNELS}: retrain it")
     train = saved["train_config"]
-    net = manager_net(int(train["width"]))
-    try:
-        net.load_state_dict({name: tensor.float() if tensor.is_floating_point() else tensor
-                             for name, tensor in saved["model"].items()})
-    except RuntimeError as err:
-        raise CheckpointError(f"manager checkpoint {path} does not fit a manager network of width "
-                              f"{train['width']}: {str(err).splitlines()[0]}") from err
-    bf16 = bf16_supported()
-    net = net.eval().to(memory_format=torch.channels_last) if bf16 else net.eval()
+    net, bf16 = inference_net(manager_net(int(train["width"])), saved,
+                              f"manager checkpoint {path} does not fit a manager network of width {train['width']}")
     return LoadedManager(net, int(train["factor"]), bf16, Path(path), int(saved.get("box_resolution", 200)),
                          float(train.get("fit_exponent", 1.0)))
 

@@ -69,6 +69,18 @@ def read_checkpoint(path: Path, what: str) -> Any:
         raise CheckpointError(f"{what} checkpoint {path} cannot be read: {err}") from err
 
 
+def inference_net(net: torch.nn.Module, saved: dict[str, Any], mismatch: str) -> tuple[torch.nn.Module, bool]:
+    """`net` with a checkpoint's (float16 or float32) weights, in eval mode, channels_last where bf16 pays; and
+    whether it runs in bf16. CheckpointError starting with `mismatch` when the weights do not fit it."""
+    try:
+        net.load_state_dict({name: tensor.float() if tensor.is_floating_point() else tensor
+                             for name, tensor in saved["model"].items()})
+    except RuntimeError as err:
+        raise CheckpointError(f"{mismatch}: {str(err).splitlines()[0]}") from err
+    bf16 = bf16_supported()
+    return (net.eval().to(memory_format=torch.channels_last) if bf16 else net.eval()), bf16
+
+
 def save_checkpoint(path: Path, payload: dict[str, Any]) -> None:
     """torch.save to a temporary file, then rename: a stopped run never leaves half a checkpoint."""
     temporary = path.with_suffix(".tmp")
