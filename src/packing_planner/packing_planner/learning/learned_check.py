@@ -27,7 +27,7 @@ from packing_planner.learning.stability_net import StabilityNet
 from packing_planner.learning.training_io import factor_at, inference_net, read_checkpoint
 from packing_planner.policies.base import PlacementDecider
 from packing_planner.policies.methods import CheckpointError
-from packing_planner.policies.sequence_teachers import HeightmapLookup, checked_ranking
+from packing_planner.policies.sequence_teachers import HeightmapLookup, checked_ranking, first_judged_stable
 from packing_planner.policies.state import PackingState
 from packing_planner.settings import PackingConfig
 
@@ -110,19 +110,15 @@ class CriticCheckedSequence:
     def rank_with_placements(self, state: PackingState, placer: PlacementDecider) -> list[ObjectInstance]:
         """The learned ranking with the first of its objects whose placement the critic judges stable first."""
         ranked = self.inner.rank(state)
-        unstable: list[int] = []
-        for instance in ranked:
-            if len(unstable) == self._config.heuristics.bestfit_checks:
-                break
-            decision = placer.decide(state.box_heightmap, instance)
-            if decision is None:
-                continue
+
+        def judged_stable(instance: ObjectInstance, decision: Any) -> bool:
             planes = decision_planes(state, instance, decision, decision.orientation_index, self._lookup,
                                      self._config, self._factor)
-            if self.critic.chance(planes) >= self.critic.threshold:
-                return checked_ranking(ranked, instance, unstable)
-            unstable.append(instance.instance_id)
-        return ranked
+            return self.critic.chance(planes) >= self.critic.threshold
+
+        stable, unstable = first_judged_stable(ranked, self._config.heuristics.bestfit_checks, state, placer,
+                                               judged_stable)
+        return checked_ranking(ranked, stable, unstable)
 
 
 def build_critic_sequence(config: Any, seed: int, loaded: CheckedManager) -> CriticCheckedSequence:

@@ -33,7 +33,7 @@ placements: the in-process one, or sim_node's over ROS (plan_packing).
 from __future__ import annotations
 
 import math
-from typing import Sequence
+from typing import Callable, Sequence
 
 import numpy as np
 
@@ -41,7 +41,8 @@ from packing_sim.object_model import ObjectInstance
 
 from packing_planner.geometry.box_heightmap import place_on_heightmap
 from packing_planner.geometry.object_heightmaps import OrientedHeightmaps, instance_heightmaps
-from packing_planner.policies.base import PlacementChoice, PlacementDecider, PlacementTrials, SequencePolicy
+from packing_planner.policies.base import (PlacementChoice, PlacementDecider, PlacementPose, PlacementTrials,
+                                           SequencePolicy)
 from packing_planner.policies.physics_teachers import try_pose
 from packing_planner.policies.placement import HeightmapMinimization
 from packing_planner.policies.state import PackingState, top_k_by_bbox
@@ -206,21 +207,37 @@ class CheckedSequence:
         self.scores = dict(getattr(self.inner, "scores", {}))
         made = getattr(self.inner, "choices", None)  # bestfit's: the objects it scored with a legal placement
         candidates = ranked if made is None else [obj for obj in ranked if obj.instance_id in made]
-        unstable: list[int] = []
-        for instance in candidates:
-            if len(unstable) == self._config.heuristics.bestfit_checks:
-                break
-            decision = placer.decide(state.box_heightmap, instance)
-            if decision is None:
-                continue  # no legal placement: the episode leaves it out
+
+        def settles(instance: ObjectInstance, decision: PlacementPose) -> bool:
             trial = try_pose(trials, instance, decision.position, decision.quaternion)
-            if trial is not None and trial[0].stable:
-                for key in unstable:
-                    if key in self.scores:
-                        self.scores[key] -= UNSTABLE_PENALTY
-                return checked_ranking(ranked, instance, unstable)
-            unstable.append(instance.instance_id)
-        return ranked
+            return trial is not None and bool(trial[0].stable)
+
+        stable, unstable = first_judged_stable(candidates, self._config.heuristics.bestfit_checks, state, placer,
+                                               settles)
+        if stable is not None:
+            for key in unstable:
+                if key in self.scores:
+                    self.scores[key] -= UNSTABLE_PENALTY
+        return checked_ranking(ranked, stable, unstable)
+
+
+def first_judged_stable(
+    candidates: Sequence[ObjectInstance], checks: int, state: PackingState, placer: PlacementDecider,
+    judge: Callable[[ObjectInstance, PlacementPose], bool],
+) -> tuple[ObjectInstance | None, list[int]]:
+    """The first candidate with a legal placement (the episode's) that `judge` calls stable, judging at most
+    `checks` unstable ones first (None when none is); and the ids of those judged unstable before it."""
+    unstable: list[int] = []
+    for instance in candidates:
+        if len(unstable) == checks:
+            break
+        decision = placer.decide(state.box_heightmap, instance)
+        if decision is None:
+            continue  # no legal placement: the episode leaves it out
+        if judge(instance, decision):
+            return instance, unstable
+        unstable.append(instance.instance_id)
+    return None, unstable
 
 
 def checked_ranking(ranked: list[ObjectInstance], stable: ObjectInstance | None,
