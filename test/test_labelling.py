@@ -31,7 +31,7 @@ def test_labelling_writes_a_shard_per_case_and_a_rerun_labels_nothing(boxes, tmp
 
     import packing_planner.learning.labelling as labelling
 
-    monkeypatch.setattr(labelling, "_label_case", lambda *a: pytest.fail("a finished case was labelled again"))
+    monkeypatch.setattr(labelling, "prepare_case", lambda *a, **k: pytest.fail("a finished case was labelled again"))
     again = run_labelling(CONFIG, boxes, "all", cases=2, items=4, seed=3, teacher="bbox+hm-settled",
                           out=tmp_path, workers=1, progress=False)
     assert again == summary

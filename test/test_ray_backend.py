@@ -100,3 +100,20 @@ def test_ray_labelling_writes_the_shards_of_local_processes(ray_instance, models
         assert sorted(first.files) == sorted(second.files)
         for key in first.files:
             assert np.array_equal(first[key], second[key]), key
+
+
+def test_ray_stability_labelling_writes_the_shards_of_local_processes(ray_instance, models, tmp_path):
+    import numpy as np
+
+    from packing_planner.learning.stability_labels import run_stability_labelling
+
+    kwargs = dict(set_name="all", cases=2, items=5, seed=1, method="bbox+hm", checks=2, factor=4, progress=False)
+    local = run_stability_labelling(PackingConfig(), models, out=tmp_path / "local", **kwargs)
+    on_ray = run_stability_labelling(PackingConfig(), models, out=tmp_path / "ray", backend="ray", **kwargs)
+    assert {k: v for k, v in on_ray.items() if k != "folder"} == {k: v for k, v in local.items() if k != "folder"}
+    assert local["labels"] > 0
+    for case in range(2):
+        name = f"case{case:04d}.npz"
+        first, second = np.load(next((tmp_path / "local").rglob(name))), np.load(next((tmp_path / "ray").rglob(name)))
+        assert sorted(first.files) == sorted(second.files)
+        assert all(np.array_equal(first[key], second[key]) for key in first.files)

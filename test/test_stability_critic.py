@@ -92,7 +92,7 @@ def test_a_checked_ranking_puts_the_stable_first_and_the_unstable_last():
 
 
 def test_stability_labels_record_every_tried_placement_and_a_rerun_labels_nothing(boxes, tmp_path, monkeypatch):
-    from packing_planner.learning import stability_labels
+    from packing_planner.learning import labelling
     from packing_planner.learning.stability_labels import run_stability_labelling
 
     kwargs = dict(set_name="all", cases=1, items=4, seed=3, method="bbox+hm", out=tmp_path, checks=2, factor=4,
@@ -103,7 +103,7 @@ def test_stability_labels_record_every_tried_placement_and_a_rerun_labels_nothin
     assert data["planes"].shape == (7, len(CHANNELS), 50, 50) and data["planes"].dtype == np.float16
     assert list(data["rank"]) == [0, 1, 0, 1, 0, 1, 0]
     assert summary["stable"] == int(data["stable"].sum()) == 7  # small boxes on a flat floor all stay
-    monkeypatch.setattr(stability_labels, "_label_case", lambda *a: pytest.fail("a finished case was labelled again"))
+    monkeypatch.setattr(labelling, "prepare_case", lambda *a, **k: pytest.fail("a finished case was labelled again"))
     assert run_stability_labelling(CONFIG, boxes, **kwargs) == summary
     with pytest.raises(ValueError, match="unchecked order"):
         run_stability_labelling(CONFIG, boxes, **{**kwargs, "method": "sp-check+hm"})
@@ -198,7 +198,6 @@ def test_sp_critic_needs_a_critic_beside_its_manager_and_is_no_select_object_pol
 
 @pytest.mark.parametrize("arguments, message", [
     (["--visit", "sp"], "give no --visit"),
-    (["--backend", "ray"], "local worker processes only"),
 ])
 def test_stability_labels_refuse_flags_they_cannot_use_before_any_work(arguments, message, monkeypatch, capsys):
     from packing_planner import cli

@@ -243,11 +243,10 @@ def _label_stability(args: argparse.Namespace, config: PackingConfig) -> int:
     if args.visit or args.visit_placement or args.manager_checkpoint or args.worker_checkpoint:
         raise ValueError("--stability-of labels the method's own placements: give no --visit, --visit-placement "
                          "or checkpoint flags with it")
-    if args.backend != "local":
-        raise ValueError("--stability-of runs on local worker processes only (--backend local)")
     _pool, models = _load(config, args)
     summary = run_stability_labelling(config, models, args.set, args.cases, args.items, args.seed, args.stability_of,
-                                      args.out, checks=args.checks, workers=args.workers)
+                                      args.out, checks=args.checks, workers=args.workers, backend=args.backend,
+                                      ray_address=args.ray_address)
     print(f"{summary['labels']} tried placements ({summary['stable']} stable) from {summary['cases']} training "
           f"cases of {summary['method']} in {summary['folder']}")
     return 0

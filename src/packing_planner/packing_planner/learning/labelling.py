@@ -35,7 +35,7 @@ import tempfile
 from concurrent.futures import ProcessPoolExecutor, as_completed
 from dataclasses import dataclass, field, replace
 from pathlib import Path
-from typing import Any, Sequence
+from typing import Any, Callable, Sequence
 
 import numpy as np
 from tqdm import tqdm
@@ -323,20 +323,47 @@ def worker_setup() -> tuple[PackingConfig, PackingSimulator]:
     return _worker["config"], _worker["simulator"]
 
 
-def _label_case(case: list[ObjectInstance], case_seed: int, teacher: str, set_name: str, path: Path,
-                visitor: Visitor | None = None) -> int:
-    """Pack one case with the teacher, recording its decisions into the shard at `path`; the state count."""
-    rows = _label_rows(case, case_seed, teacher, set_name, visitor)
-    write_shard(path, rows, case_seed)
-    return len(rows)
-
-
-def _label_task(case: list[ObjectInstance], case_seed: int, teacher: str, set_name: str,
-                config: PackingConfig, visitor: Visitor | None = None) -> list[dict[str, Any]]:
-    """A Ray task: one case's labelled rows (the driver writes the shard)."""
+def _case_task(compute: Callable[..., Any], config: PackingConfig, case: list[ObjectInstance], case_seed: int,
+               *args: Any) -> Any:
+    """One case in a worker process (local or a Ray task): `compute`'s result, which the driver writes."""
     if _worker.get("config") != config:
         init_worker(config)
-    return _label_rows(case, case_seed, teacher, set_name, visitor)
+    return compute(case, case_seed, *args)
+
+
+def label_cases(config: PackingConfig, models: Sequence[ObjectModel], items: int, seed: int,
+                paths: dict[int, Path], compute: Callable[..., Any], args: tuple,
+                write: Callable[[Path, Any, int], None], desc: str, workers: int = 1, progress: bool = True,
+                backend: str = "local", ray_address: str | None = None) -> None:
+    """`write(paths[case], compute(instances, seed + case, *args), seed + case)` for every case whose shard is
+    missing: `compute` (a module-level function) runs in worker processes (worker_setup() gives its config and
+    simulator) or as Ray tasks (evaluation.ray_backend), `write` here, as each case finishes."""
+    pending = [case for case, path in paths.items() if not path.exists()]
+
+    def instances(case: int) -> list[ObjectInstance]:
+        return prepare_case(config, models, items, seed + case, split="train", progress=False)
+
+    with tqdm(total=len(paths), initial=len(paths) - len(pending), desc=desc, unit="case",
+              disable=not progress) as bar:
+        def finished(case: int, result: Any) -> None:
+            write(paths[case], result, seed + case)
+            bar.update()
+
+        if pending and backend == "ray":
+            from packing_planner.evaluation.ray_backend import map_on_ray
+
+            jobs = {case: (compute, config, instances(case), seed + case, *args) for case in pending}
+            map_on_ray(_case_task, jobs, finished, ray_address)
+        elif pending:
+            count = max(1, min(workers, len(pending)))
+            context = multiprocessing.get_context("spawn")  # never fork this process's threads (evaluation.benchmark)
+            with ProcessPoolExecutor(count, mp_context=context, initializer=init_worker,
+                                     initargs=(config, threads_per_worker(count))) as pool:
+                futures = {}
+                for case in pending:  # prepared one at a time, so the workers start on the first at once
+                    futures[pool.submit(_case_task, compute, config, instances(case), seed + case, *args)] = case
+                for future in as_completed(futures):
+                    finished(futures[future], future.result())
 
 
 def _label_rows(case: list[ObjectInstance], case_seed: int, teacher: str, set_name: str,
@@ -377,32 +404,9 @@ def run_labelling(
     check_teacher(teacher, visitor)
     folder = shard_folder(out, label_inputs(config, models, set_name, items, seed, teacher, visitor))
     paths = {case: folder / f"case{case:04d}.npz" for case in range(cases)}
-    pending = [case for case, path in paths.items() if not path.exists()]
-    context = multiprocessing.get_context("spawn")  # never fork this process's threads (see evaluation.benchmark)
-    with tqdm(total=cases, initial=cases - len(pending), desc="labelled cases", unit="case",
-              disable=not progress) as bar:
-        if pending and backend == "ray":
-            from packing_planner.evaluation.ray_backend import map_on_ray
-
-            def finished(case: int, rows: list[dict[str, Any]]) -> None:
-                write_shard(paths[case], rows, seed + case)
-                bar.update()
-
-            jobs = {case: (prepare_case(config, models, items, seed + case, split="train", progress=False),
-                           seed + case, teacher, set_name, config, visitor) for case in pending}
-            map_on_ray(_label_task, jobs, finished, ray_address)
-        elif pending:
-            count = max(1, min(workers, len(pending)))
-            with ProcessPoolExecutor(count, mp_context=context, initializer=init_worker,
-                                     initargs=(config, threads_per_worker(count))) as pool:
-                futures = []
-                for case in pending:  # prepared one at a time, so the workers start on the first at once
-                    instances = prepare_case(config, models, items, seed + case, split="train", progress=False)
-                    futures.append(pool.submit(_label_case, instances, seed + case, teacher, set_name, paths[case],
-                                               visitor))
-                for future in as_completed(futures):
-                    future.result()
-                    bar.update()
+    label_cases(config, models, items, seed, paths, _label_rows, (teacher, set_name, visitor),
+                write_shard, "labelled cases",
+                workers, progress, backend, ray_address)
     states = sum(int(np.load(path)["reward"].shape[0]) for path in paths.values())
     return {"folder": str(folder), "cases": cases, "states": states, "teacher": teacher,
             "visit": visitor.name if visitor else None}

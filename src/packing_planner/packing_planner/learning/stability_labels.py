@@ -16,23 +16,18 @@ digests, `checks` and the working factor, so a rerun resumes.
 """
 from __future__ import annotations
 
-import multiprocessing
-from concurrent.futures import ProcessPoolExecutor, as_completed
 from pathlib import Path
 from typing import Any, Sequence
 
 import numpy as np
-from tqdm import tqdm
 
 from packing_msgs_py.plan import PackingPlan
-from packing_sim.core_share import threads_per_worker
 from packing_sim.mesh_cache import file_digest
 from packing_sim.object_model import ObjectInstance, ObjectModel
 
-from packing_planner.evaluation.cases import prepare_case
 from packing_planner.evaluation.episode import PolicyPlacer, case_heightmaps, policy_geometry, run_episode
 from packing_planner.evaluation.shards import shard_inputs
-from packing_planner.learning.labelling import init_worker, save_arrays, shard_folder, worker_setup
+from packing_planner.learning.labelling import label_cases, save_arrays, shard_folder, worker_setup
 from packing_planner.learning.stability_inputs import CHANNELS, decision_planes
 from packing_planner.policies.base import PlacementDecider, PlacementTrials, SequencePolicy
 from packing_planner.policies.methods import make_method, method_factories, method_parts
@@ -93,9 +88,9 @@ def label_key(config: PackingConfig, models: Sequence[ObjectModel], set_name: st
             "factor": factor, "labels": STABILITY_LABELS, **digests}
 
 
-def _label_case(case: list[ObjectInstance], case_seed: int, set_name: str, method: str, checks: int, factor: int,
-                path: Path) -> int:
-    """Pack one case with `method`, its first `checks` objects tried in every state; the label count."""
+def _label_arrays(case: list[ObjectInstance], case_seed: int, set_name: str, method: str, checks: int,
+                  factor: int) -> dict[str, np.ndarray]:
+    """Pack one case with `method`, its first `checks` objects tried in every state; the shard's arrays."""
     config, simulator = worker_setup()
     sequence, placement = make_method(method, config, seed=case_seed)
     tried = TriedSequence(sequence, config, checks, factor)
@@ -103,43 +98,30 @@ def _label_case(case: list[ObjectInstance], case_seed: int, set_name: str, metho
     simulator.reset()
     placer = PolicyPlacer(placement, heightmaps, config.box.pixel_size, trials=simulator)
     run_episode(case, tried, placer, simulator, config, PackingPlan(method, set_name, case_seed, len(case)))
-    count = len(tried.rows)
     shape = (0, len(CHANNELS), 0, 0)
-    save_arrays(path, {
-        "planes": np.stack([row[0] for row in tried.rows]) if count else np.zeros(shape, np.float16),
+    return {
+        "planes": np.stack([row[0] for row in tried.rows]) if tried.rows else np.zeros(shape, np.float16),
         "stable": np.array([row[1] for row in tried.rows], dtype=bool),
         "rank": np.array([row[2] for row in tried.rows], dtype=np.int16),
         "case_seed": np.array(case_seed),
-    })
-    return count
+    }
 
 
 def run_stability_labelling(config: PackingConfig, models: Sequence[ObjectModel], set_name: str, cases: int,
                             items: int, seed: int, method: str, out: str | Path, checks: int = 5, factor: int = 2,
-                            workers: int = 1, progress: bool = True) -> dict[str, Any]:
-    """Label `cases` training cases (seeds seed..seed+cases-1 of the training stream); skips finished shards."""
+                            workers: int = 1, progress: bool = True, backend: str = "local",
+                            ray_address: str | None = None) -> dict[str, Any]:
+    """Label `cases` training cases (seeds seed..seed+cases-1 of the training stream); skips finished shards.
+    `backend` "ray": the cases are Ray tasks, their shards written here (as run_labelling)."""
     sequence, _placement = method_parts(method)
     if sequence.endswith("-check"):
         raise ValueError(f"method {method!r}: give the unchecked order whose placements are tried (e.g. sp+pp); "
                          "the labelling checks them itself")
     folder = shard_folder(out, label_key(config, models, set_name, items, seed, method, checks, factor))
     paths = {case: folder / f"case{case:04d}.npz" for case in range(cases)}
-    pending = [case for case, path in paths.items() if not path.exists()]
-    context = multiprocessing.get_context("spawn")  # never fork this process's threads (see evaluation.benchmark)
-    with tqdm(total=cases, initial=cases - len(pending), desc="stability-labelled cases", unit="case",
-              disable=not progress) as bar:
-        if pending:
-            count = max(1, min(workers, len(pending)))
-            with ProcessPoolExecutor(count, mp_context=context, initializer=init_worker,
-                                     initargs=(config, threads_per_worker(count))) as pool:
-                futures = []
-                for case in pending:
-                    instances = prepare_case(config, models, items, seed + case, split="train", progress=False)
-                    futures.append(pool.submit(_label_case, instances, seed + case, set_name, method, checks, factor,
-                                               paths[case]))
-                for future in as_completed(futures):
-                    future.result()
-                    bar.update()
+    label_cases(config, models, items, seed, paths, _label_arrays, (set_name, method, checks, factor),
+                lambda path, arrays, _seed: save_arrays(path, arrays), "stability-labelled cases", workers,
+                progress, backend, ray_address)
     labels = [np.load(path)["stable"] for path in paths.values()]
     stable = int(sum(int(x.sum()) for x in labels))
     total = int(sum(x.size for x in labels))
