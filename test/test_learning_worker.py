@@ -9,7 +9,7 @@ from conftest import box_models
 
 torch = pytest.importorskip("torch")
 
-from packing_planner.learning import distillation  # noqa: E402
+from packing_planner.learning import training_io  # noqa: E402
 from packing_planner.learning.distillation import (  # noqa: E402
     CHECKPOINT_NAME,
     WEIGHTS_NAME,
@@ -377,14 +377,14 @@ def test_a_worker_plans_with_the_object_geometry_it_was_trained_on(labelled, tmp
 
 def test_a_stopped_run_keeps_its_log_and_curve_up_to_the_last_checkpoint(labelled, tmp_path, monkeypatch):
     models, labels = labelled
-    calls, real_step = itertools.count(), distillation.gradient_step
+    calls, real_step = itertools.count(), training_io.gradient_step
 
     def stop_during_step_seven(optimizer, loss):
         if next(calls) == 6:
             raise KeyboardInterrupt
         return real_step(optimizer, loss)
 
-    monkeypatch.setattr(distillation, "gradient_step", stop_during_step_seven)
+    monkeypatch.setattr(training_io, "gradient_step", stop_during_step_seven)
     train = TrainWorkerConfig(out=str(tmp_path), labels=str(labels), width=4, steps=12, batch_states=4, log_every=3,
                               validation_cases=1, checkpoint_minutes=0.0)
     with pytest.raises(KeyboardInterrupt):

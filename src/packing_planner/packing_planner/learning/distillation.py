@@ -23,14 +23,12 @@ weights, no optimizer state: what ships) loads as a `pp` checkpoint.
 """
 from __future__ import annotations
 
-import time
 from dataclasses import asdict, dataclass
 from pathlib import Path
 from typing import Any, Sequence
 
 import numpy as np
 import torch
-from tqdm import tqdm
 
 from packing_sim.object_model import ObjectModel
 
@@ -39,8 +37,8 @@ from packing_planner.learning.placement_net import PlacementUNet
 from packing_planner.learning.student_inputs import CHANNELS, KNOWN_CHANNELS
 from packing_planner.learning.training_io import (
     TrainingRun,
-    gradient_step,
     half_precision,
+    run_steps,
     save_checkpoint,
     write_report,
 )
@@ -175,34 +173,27 @@ def train_worker(
     torch.manual_seed(train.seed)
     checkpoint = out / CHECKPOINT_NAME
     run = TrainingRun.start(_initial_net(train, config), train.learning_rate, train.seed, checkpoint, resume)
-    net, optimizer, rng, bf16, step, rows = run.net, run.optimizer, run.rng, run.bf16, run.step, run.rows
-    last_save = time.monotonic()
-    start = time.monotonic() - (rows[-1]["seconds"] if rows else 0.0)
-    with tqdm(total=train.steps, initial=step, desc="training worker", unit="step", disable=not progress) as bar:
-        while step < train.steps:
-            picks = rng.choice(train_ids, size=min(train.batch_states, len(train_ids)), replace=False)
-            symmetries = rng.integers(SYMMETRIES, size=len(picks))
-            batch = [states.sample(int(i), int(k)) for i, k in zip(picks, symmetries)]
-            with torch.autocast("cpu", dtype=torch.bfloat16, enabled=bf16):
-                loss = distillation_loss(net, batch, train.target, prior)
-            loss_value = gradient_step(optimizer, loss)
-            step += 1
-            bar.update()
-            if step % train.log_every == 0 or step == train.steps:
-                rows.append(_log_row(net, states, validation_ids, step, loss_value, time.monotonic() - start,
-                                     train.target, prior))
-                bar.set_postfix(loss=f"{rows[-1]['train_loss']:.3f}", agree=f"{rows[-1]['validation_agreement']:.2f}")
-            if time.monotonic() - last_save > 60 * train.checkpoint_minutes or step == train.steps:
-                run.step, run.rows = step, rows
-                saved = {**run.state(), "train_config": asdict(train), "channels": train.channels, "rank_prior": prior,
-                         "object_geometry": config.heightmaps.object_geometry,
-                         "box_resolution": config.box.resolution}
-                save_checkpoint(checkpoint, saved)
-                save_checkpoint(out / WEIGHTS_NAME, shippable_worker(saved))
-                write_report(out, rows, LOG_FIELDS, "distillation loss",
-                             [("validation_agreement", "validation agreement with the teacher")])
-                last_save = time.monotonic()
-    return rows[-1] if rows else {}
+
+    def loss_at() -> torch.Tensor:
+        picks = run.rng.choice(train_ids, size=min(train.batch_states, len(train_ids)), replace=False)
+        symmetries = run.rng.integers(SYMMETRIES, size=len(picks))
+        batch = [states.sample(int(i), int(k)) for i, k in zip(picks, symmetries)]
+        return distillation_loss(run.net, batch, train.target, prior)
+
+    def log_row(loss: float, seconds: float) -> dict[str, Any]:
+        return _log_row(run.net, states, validation_ids, run.step, loss, seconds, train.target, prior)
+
+    def save() -> None:
+        saved = {**run.state(), "train_config": asdict(train), "channels": train.channels, "rank_prior": prior,
+                 "object_geometry": config.heightmaps.object_geometry, "box_resolution": config.box.resolution}
+        save_checkpoint(checkpoint, saved)
+        save_checkpoint(out / WEIGHTS_NAME, shippable_worker(saved))
+        write_report(out, run.rows, LOG_FIELDS, "distillation loss",
+                     [("validation_agreement", "validation agreement with the teacher")])
+
+    run_steps(run, train.steps, loss_at, log_row, save, train.log_every, train.checkpoint_minutes,
+              "training worker", {"loss": "train_loss", "agree": "validation_agreement"}, progress)
+    return run.rows[-1] if run.rows else {}
 
 
 def _initial_net(train: TrainWorkerConfig, config: PackingConfig) -> PlacementUNet:

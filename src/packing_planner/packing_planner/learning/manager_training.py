@@ -16,14 +16,12 @@ and both random generators; log.csv and curve.png sit beside it.
 """
 from __future__ import annotations
 
-import time
 from dataclasses import asdict, dataclass
 from pathlib import Path
 from typing import Any, Sequence
 
 import numpy as np
 import torch
-from tqdm import tqdm
 
 from packing_msgs_py.plan import PackingPlan
 from packing_sim.object_model import ObjectModel
@@ -38,8 +36,8 @@ from packing_planner.learning.manager_inputs import CHANNELS
 from packing_planner.learning.manager_net import ManagerNet
 from packing_planner.learning.training_io import (
     TrainingRun,
-    gradient_step,
     half_precision,
+    run_steps,
     save_checkpoint,
     write_report,
 )
@@ -167,36 +165,32 @@ def train_manager(
     torch.manual_seed(train.seed)
     checkpoint = out / CHECKPOINT_NAME
     run = TrainingRun.start(_initial_net(train), train.learning_rate, train.seed, checkpoint, resume)
-    net, optimizer, rng, bf16, step, rows = run.net, run.optimizer, run.rng, run.bf16, run.step, run.rows
-    last_save = time.monotonic()
-    start = time.monotonic() - (rows[-1]["seconds"] if rows else 0.0)
-    with tqdm(total=train.steps, initial=step, desc="training manager", unit="step", disable=not progress) as bar:
-        while step < train.steps:
-            picks = rng.choice(train_ids, size=min(train.batch_states, len(train_ids)), replace=False)
-            net.train()
-            with torch.autocast("cpu", dtype=torch.bfloat16, enabled=bf16):
-                loss = manager_loss(net, [states.sample(int(i)) for i in picks])
-            loss_value = gradient_step(optimizer, loss)
-            step += 1
-            bar.update()
-            if step % train.log_every == 0 or step == train.steps:
-                run_episodes = episodes is not None and (step % train.episode_every == 0 or step == train.steps)
-                rows.append(_log_row(net, states, validation_ids, episodes if run_episodes else None, train, step,
-                                     loss_value, time.monotonic() - start))
-                bar.set_postfix(loss=f"{rows[-1]['train_loss']:.3f}", agree=f"{rows[-1]['validation_agreement']:.2f}")
-            if time.monotonic() - last_save > 60 * train.checkpoint_minutes or step == train.steps:
-                described = {"train_config": asdict(train), "channels": CHANNELS, "role": "manager",
-                             "box_resolution": config.box.resolution, "step": step, "log": rows}
-                run.step, run.rows = step, rows
-                save_checkpoint(checkpoint, {**run.state(), **described})
-                save_checkpoint(out / WEIGHTS_NAME, {**described, "model": half_precision(net.state_dict())})
-                write_report(out, rows, LOG_FIELDS, "distillation loss (cross-entropy)", [
-                    ("validation_agreement", "validation agreement with the teacher"),
-                    ("validation_objects", "validation objects packed (sp+hm)"),
-                    ("validation_objective", "validation J (sp+hm)"),
-                ])
-                last_save = time.monotonic()
-    return rows[-1] if rows else {}
+
+    def loss_at() -> torch.Tensor:
+        picks = run.rng.choice(train_ids, size=min(train.batch_states, len(train_ids)), replace=False)
+        run.net.train()
+        return manager_loss(run.net, [states.sample(int(i)) for i in picks])
+
+    def log_row(loss: float, seconds: float) -> dict[str, Any]:
+        step = run.step
+        run_episodes = episodes is not None and (step % train.episode_every == 0 or step == train.steps)
+        return _log_row(run.net, states, validation_ids, episodes if run_episodes else None, train, step, loss,
+                        seconds)
+
+    def save() -> None:
+        described = {"train_config": asdict(train), "channels": CHANNELS, "role": "manager",
+                     "box_resolution": config.box.resolution, "step": run.step, "log": run.rows}
+        save_checkpoint(checkpoint, {**run.state(), **described})
+        save_checkpoint(out / WEIGHTS_NAME, {**described, "model": half_precision(run.net.state_dict())})
+        write_report(out, run.rows, LOG_FIELDS, "distillation loss (cross-entropy)", [
+            ("validation_agreement", "validation agreement with the teacher"),
+            ("validation_objects", "validation objects packed (sp+hm)"),
+            ("validation_objective", "validation J (sp+hm)"),
+        ])
+
+    run_steps(run, train.steps, loss_at, log_row, save, train.log_every, train.checkpoint_minutes,
+              "training manager", {"loss": "train_loss", "agree": "validation_agreement"}, progress)
+    return run.rows[-1] if run.rows else {}
 
 
 def _initial_net(train: TrainManagerConfig) -> ManagerNet:

@@ -18,21 +18,19 @@ weights to ship), log.csv and curve.png.
 from __future__ import annotations
 
 import math
-import time
 from dataclasses import asdict, dataclass
 from pathlib import Path
 from typing import Any, Sequence
 
 import numpy as np
 import torch
-from tqdm import tqdm
 
 from packing_sim.object_model import ObjectModel
 
 from packing_planner.learning.label_shards import LabelDataError, shard_paths
 from packing_planner.learning.stability_inputs import CHANNELS, centred_view, symmetric
 from packing_planner.learning.stability_net import StabilityNet
-from packing_planner.learning.training_io import TrainingRun, gradient_step, half_precision, save_checkpoint, write_report
+from packing_planner.learning.training_io import TrainingRun, half_precision, run_steps, save_checkpoint, write_report
 from packing_planner.learning.worker_data import SYMMETRIES
 from packing_planner.settings import PackingConfig
 
@@ -145,39 +143,33 @@ def train_critic(train: TrainCriticConfig, config: PackingConfig, models: Sequen
     checkpoint = out / CHECKPOINT_NAME
     run = TrainingRun.start(StabilityNet(len(CHANNELS), train.width), train.learning_rate, train.seed, checkpoint,
                             resume)
-    net, rng, step, rows = run.net, run.rng, run.step, run.rows
-    last_save = time.monotonic()
-    start = time.monotonic() - (rows[-1]["seconds"] if rows else 0.0)
-    with tqdm(total=train.steps, initial=step, desc="training critic", unit="step", disable=not progress) as bar:
-        while step < train.steps:
-            picks = rng.choice(train_ids, size=min(train.batch, len(train_ids)), replace=False)
-            symmetries = rng.integers(SYMMETRIES, size=len(picks))
-            planes = np.stack([symmetric(labels.planes[i], int(k)) for i, k in zip(picks, symmetries)])
-            for group in run.optimizer.param_groups:  # cosine decay to 0 over the run (a function of the step)
-                group["lr"] = train.learning_rate * 0.5 * (1.0 + math.cos(math.pi * step / train.steps))
-            net.train()
-            with torch.autocast("cpu", dtype=torch.bfloat16, enabled=run.bf16):
-                loss = critic_loss(net, planes, labels.stable[picks], train.unstable_weight)
-            loss_value = gradient_step(run.optimizer, loss)
-            step += 1
-            bar.update()
-            if step % train.log_every == 0 or step == train.steps:
-                net.eval()
-                validation = evaluate(net, labels, validation_ids, train) if len(validation_ids) else (np.nan,) * 3
-                rows.append({"step": step, "train_loss": loss_value, "validation_loss": validation[0],
-                             "validation_recall": validation[1], "validation_precision": validation[2],
-                             "seconds": time.monotonic() - start})
-                bar.set_postfix(loss=f"{loss_value:.3f}", recall=f"{validation[1]:.2f}",
-                                precision=f"{validation[2]:.2f}")
-            if time.monotonic() - last_save > 60 * train.checkpoint_minutes or step == train.steps:
-                described = {"train_config": asdict(train), "channels": CHANNELS, "role": "critic",
-                             "box_resolution": config.box.resolution, "step": step, "log": rows}
-                run.step, run.rows = step, rows
-                save_checkpoint(checkpoint, {**run.state(), **described})
-                save_checkpoint(out / WEIGHTS_NAME, {**described, "model": half_precision(net.state_dict())})
-                write_report(out, rows, LOG_FIELDS, "weighted binary cross-entropy", [
-                    ("validation_recall", "unstable placements flagged (recall)"),
-                    ("validation_precision", "flags that were unstable (precision)"),
-                ])
-                last_save = time.monotonic()
-    return rows[-1] if rows else {}
+
+    def loss_at() -> torch.Tensor:
+        picks = run.rng.choice(train_ids, size=min(train.batch, len(train_ids)), replace=False)
+        symmetries = run.rng.integers(SYMMETRIES, size=len(picks))
+        planes = np.stack([symmetric(labels.planes[i], int(k)) for i, k in zip(picks, symmetries)])
+        for group in run.optimizer.param_groups:  # cosine decay to 0 over the run (a function of the step)
+            group["lr"] = train.learning_rate * 0.5 * (1.0 + math.cos(math.pi * run.step / train.steps))
+        run.net.train()
+        return critic_loss(run.net, planes, labels.stable[picks], train.unstable_weight)
+
+    def log_row(loss: float, seconds: float) -> dict[str, Any]:
+        run.net.eval()
+        validation = evaluate(run.net, labels, validation_ids, train) if len(validation_ids) else (np.nan,) * 3
+        return {"step": run.step, "train_loss": loss, "validation_loss": validation[0],
+                "validation_recall": validation[1], "validation_precision": validation[2], "seconds": seconds}
+
+    def save() -> None:
+        described = {"train_config": asdict(train), "channels": CHANNELS, "role": "critic",
+                     "box_resolution": config.box.resolution, "step": run.step, "log": run.rows}
+        save_checkpoint(checkpoint, {**run.state(), **described})
+        save_checkpoint(out / WEIGHTS_NAME, {**described, "model": half_precision(run.net.state_dict())})
+        write_report(out, run.rows, LOG_FIELDS, "weighted binary cross-entropy", [
+            ("validation_recall", "unstable placements flagged (recall)"),
+            ("validation_precision", "flags that were unstable (precision)"),
+        ])
+
+    run_steps(run, train.steps, loss_at, log_row, save, train.log_every, train.checkpoint_minutes,
+              "training critic", {"loss": "train_loss", "recall": "validation_recall",
+                                  "precision": "validation_precision"}, progress)
+    return run.rows[-1] if run.rows else {}

@@ -2,12 +2,14 @@
 from __future__ import annotations
 
 import csv
+import time
 from dataclasses import dataclass
 from pathlib import Path
-from typing import Any, Sequence
+from typing import Any, Callable, Sequence
 
 import numpy as np
 import torch
+from tqdm import tqdm
 
 from packing_planner.learning.placement_net import bf16_supported
 from packing_planner.policies.methods import CheckpointError
@@ -46,6 +48,29 @@ class TrainingRun:
         """What a checkpoint needs to resume this run bit for bit."""
         return {"model": self.net.state_dict(), "optimizer": self.optimizer.state_dict(), "step": self.step,
                 "log": self.rows, "numpy_rng": self.rng.bit_generator.state, "torch_rng": torch.get_rng_state()}
+
+
+def run_steps(run: TrainingRun, steps: int, loss_at: Callable[[], torch.Tensor],
+              log_row: Callable[[float, float], dict[str, Any]], save: Callable[[], None], log_every: int,
+              checkpoint_minutes: float, desc: str, shown: dict[str, str], progress: bool = True) -> None:
+    """The supervised loop every distillation shares, from run.step to `steps`: one Adam step on `loss_at()`
+    (bf16 autocast where it pays); every `log_every` steps and at the last, `log_row(loss, seconds)` joins the
+    log (`shown`: progress-bar name -> log field); every `checkpoint_minutes` and at the end, `save()`."""
+    last_save = time.monotonic()
+    start = time.monotonic() - (run.rows[-1]["seconds"] if run.rows else 0.0)
+    with tqdm(total=steps, initial=run.step, desc=desc, unit="step", disable=not progress) as bar:
+        while run.step < steps:
+            with torch.autocast("cpu", dtype=torch.bfloat16, enabled=run.bf16):
+                loss = loss_at()
+            loss_value = gradient_step(run.optimizer, loss)
+            run.step += 1
+            bar.update()
+            if run.step % log_every == 0 or run.step == steps:
+                run.rows.append(log_row(loss_value, time.monotonic() - start))
+                bar.set_postfix({name: f"{run.rows[-1][field]:.3f}" for name, field in shown.items()})
+            if time.monotonic() - last_save > 60 * checkpoint_minutes or run.step == steps:
+                save()
+                last_save = time.monotonic()
 
 
 def factor_at(factor: int, trained_resolution: int, resolution: int) -> int:
