@@ -233,6 +233,7 @@ def test_nodes_declare_the_config_fields_they_read_as_parameters_with_overrides(
 @pytest.mark.parametrize(("method", "items", "seed"), [
     ("stable-hm", 0, 0), ("random", 7, 3), ("packit", 0, 1),
     ("bestfit-check+hm", 0, 2), ("bbox+hm-check", 0, 3),  # checked through sim_node's packing/try_placement
+    ("sp-critic+hm", 0, 4),  # the shipped manager and critic in manager_node, judging the worker's placements
 ])
 def test_plan_packing_gives_the_placements_of_the_in_process_plan(suite, method, items, seed):
     spec = CaseSpec(mesh_paths=tuple(suite.mesh_paths), items=items, seed=seed)
