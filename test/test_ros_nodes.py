@@ -233,7 +233,8 @@ def test_nodes_declare_the_config_fields_they_read_as_parameters_with_overrides(
 @pytest.mark.parametrize(("method", "items", "seed"), [
     ("stable-hm", 0, 0), ("random", 7, 3), ("packit", 0, 1),
     ("bestfit-check+hm", 0, 2), ("bbox+hm-check", 0, 3),  # checked through sim_node's packing/try_placement
-    ("sp-critic+hm", 0, 4),  # the shipped manager and critic in manager_node, judging the worker's placements
+    ("bbox-pp", 0, 5), ("sp+pp", 0, 5),  # the learned worker on the objects' collision shapes
+    ("sp-critic+pp", 0, 5),  # manager_node's critic judges the worker's placements
 ])
 def test_plan_packing_gives_the_placements_of_the_in_process_plan(suite, method, items, seed):
     spec = CaseSpec(mesh_paths=tuple(suite.mesh_paths), items=items, seed=seed)
@@ -527,3 +528,27 @@ def test_the_worker_node_decomposes_a_request_mesh_it_has_no_collision_shape_for
     with pytest.raises(PlacementRequestError, match="cannot load the collision shape"):
         worker.heightmaps(ObjectInstance(1, dataclasses.replace(model, mesh_path=str(broken), source_path=str(broken)),
                                          1.0), np.zeros(3), "collision")
+
+
+def test_a_catalog_entry_is_decomposed_as_the_pool_decomposed_its_object(tmp_path):
+    import dataclasses
+
+    from packing_sim.convex_decomposition import collision_file
+    from packing_sim.object_sets import cache_dir
+
+    from conftest import box_models
+
+    config = PackingConfig()
+    model = box_models(tmp_path, config, ((0.1, 0.06, 0.03),))[0]  # convex: the pool takes its hull
+    entry = dataclasses.replace(model, convexity=math.nan)  # what catalog_instance knows of it
+    assert collision_file(entry, None, config.pool, cache_dir()) == collision_file(model, None, config.pool, cache_dir())
+
+
+def test_the_worker_says_which_object_shape_it_planned_on(slab_with_taller_collision):
+    from packing_planner.ros.worker_node import PlacementWorker
+    from packing_sim.object_model import ObjectInstance
+
+    instance = ObjectInstance(0, slab_with_taller_collision, 1.0)
+    com, box = np.asarray(instance.center_of_mass), np.zeros(BOX_SHAPE, np.float32)
+    assert PlacementWorker(PackingConfig(), "pp").decide(box, instance, com, "", 0, "").object_geometry == "collision"
+    assert PlacementWorker(PackingConfig(), "hm").decide(box, instance, com, "", 0, "").object_geometry == "visual"

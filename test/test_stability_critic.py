@@ -233,3 +233,25 @@ def test_the_shipped_sp_critic_plans_an_episode_without_physics_trials(boxes):
                           CONFIG.box.pixel_size)
     plan, _ = run_episode(case, sequence, placer, simulator, CONFIG, PackingPlan("sp-critic+hm", "all", 0, 3))
     assert len(plan.placements) == 3 and not plan.skipped, plan.skipped
+
+
+def test_a_placement_is_judged_on_the_object_shape_it_was_planned_on(slab_with_taller_collision):
+    from packing_planner.evaluation.episode import PlacementDecision
+    from packing_planner.learning.stability_inputs import decision_planes
+    from packing_planner.policies.sequence_teachers import HeightmapLookup
+    from packing_planner.policies.state import ObjectViewCache, PackingState
+    from packing_sim.object_model import ObjectInstance
+
+    instance = ObjectInstance(0, slab_with_taller_collision, 1.0)
+    state = PackingState(np.zeros(CONFIG.box.shape, np.float32), (instance,), 0.0, (), CONFIG.top_k,
+                         ObjectViewCache(CONFIG.box.pixel_size))  # no episode heightmaps: a plan over ROS
+    lookup = HeightmapLookup(CONFIG)
+    assert lookup.of(state, instance)[0].height == pytest.approx(0.02, abs=0.003)  # the config's: visual
+    assert lookup.of(state, instance, "collision")[0].height == pytest.approx(0.04, abs=0.003)
+    tops = {}
+    for geometry in ("visual", "collision"):
+        pose = np.array([0.2, 0.2, 0.0]), (0.0, 0.0, 0.0, 1.0)
+        decision = PlacementDecision(*pose, 0, 0.0, 0.0, object_geometry=geometry)
+        planes = decision_planes(state, instance, decision, 0, lookup, CONFIG, 4)
+        tops[geometry] = float(planes[CHANNELS.index("top")].max()) * CONFIG.box.height  # m
+    assert tops["collision"] == pytest.approx(tops["visual"] + 0.02, abs=0.004)

@@ -62,7 +62,7 @@ def collision_file(model: ObjectModel, source: MeshSource | None, pool: PoolConf
     already_parts = source.convex_parts if source is not None else _object_groups(mesh_bytes) > 1
     if already_parts:
         return model.mesh_path
-    method = "hull" if model.convexity >= pool.convex_enough else "vhacd"
+    method = "hull" if _convexity(model) >= pool.convex_enough else "vhacd"
     params: dict[str, object] = {"method": method, "version": DECOMPOSITION_VERSION}
     if method == "vhacd":
         params.update(
@@ -78,6 +78,14 @@ def collision_file(model: ObjectModel, source: MeshSource | None, pool: PoolConf
     hull = model.mesh.convex_hull
     write_obj_parts(path, [(hull.vertices, hull.faces)])
     return str(path)
+
+
+def _convexity(model: ObjectModel) -> float:
+    """volume / convex-hull volume: the pool's value, or from the mesh for a model that lacks it (a catalog entry
+    over ROS), so that every node decomposes an object as the pool did."""
+    if np.isfinite(model.convexity):
+        return model.convexity
+    return min(1.0, model.volume / model.mesh.convex_hull.volume)
 
 
 def _object_groups(obj_bytes: bytes) -> int:

@@ -71,6 +71,7 @@ class PlacementDecision:
     score: float
     top_height: float  # m above the box floor of the object's planned top
     action: PlacementAction | None = None  # heightmap terms and candidates; None over ROS (the message has none)
+    object_geometry: str | None = None  # the object shape it was planned on ("visual", "collision"); None: config's
 
 
 @dataclass(frozen=True)
@@ -134,7 +135,7 @@ class PolicyPlacer:
         position, quaternion = placement_pose(choice.heightmaps, choice.row, choice.col, choice.z, self.pixel_size)
         return PlacementDecision(
             position, quaternion, choice.heightmaps.orientation.index, float(choice.score),
-            float(choice.z + choice.heightmaps.height), choice.action,
+            float(choice.z + choice.heightmaps.height), choice.action, getattr(self.policy, "object_geometry", None),
         )
 
 

@@ -99,7 +99,7 @@ def symmetric(planes: np.ndarray, symmetry: int) -> np.ndarray:
 def decision_planes(state: PackingState, instance: ObjectInstance, decision: PlacementPose, orientation_index: int,
                     lookup: HeightmapLookup, config: PackingConfig, factor: int) -> np.ndarray:
     """The critic's planes of a decided placement of `instance` on the state's box heightmap."""
-    maps: Sequence[OrientedHeightmaps] = lookup.of(state, instance)
+    maps: Sequence[OrientedHeightmaps] = lookup.of(state, instance, getattr(decision, "object_geometry", None))
     heightmaps = next(m for m in maps if m.orientation.index == orientation_index)
     corner_row, corner_col, z = pose_placement(heightmaps, decision.position, config.box.pixel_size)
     return placement_planes(state.box_heightmap, heightmaps, corner_row, corner_col, z, config.box, factor)

@@ -38,6 +38,7 @@ from typing import Callable, Sequence
 import numpy as np
 
 from packing_sim.object_model import ObjectInstance
+from packing_sim.object_sets import with_collision
 
 from packing_planner.geometry.box_heightmap import place_on_heightmap
 from packing_planner.geometry.object_heightmaps import OrientedHeightmaps, instance_heightmaps
@@ -50,19 +51,25 @@ from packing_planner.settings import PackingConfig
 
 
 class HeightmapLookup:
-    """Objects' per-orientation heightmaps: the episode's (state.heightmaps) where it has them, else computed once."""
+    """Objects' per-orientation heightmaps: the episode's (state.heightmaps) where it has them, else computed once
+    (of `geometry`, the shape a placement was planned on; None: heightmaps.object_geometry)."""
 
     def __init__(self, config: PackingConfig) -> None:
         self._config = config
-        self._own: dict[int, list[OrientedHeightmaps]] = {}
+        self._own: dict[tuple[int, str], list[OrientedHeightmaps]] = {}
 
-    def of(self, state: PackingState, instance: ObjectInstance) -> Sequence[OrientedHeightmaps]:
+    def of(self, state: PackingState, instance: ObjectInstance,
+           geometry: str | None = None) -> Sequence[OrientedHeightmaps]:
         shared = state.heightmaps
         if shared is not None and instance.instance_id in shared:
             return shared[instance.instance_id]
-        if instance.instance_id not in self._own:
-            self._own[instance.instance_id] = instance_heightmaps(instance, self._config)
-        return self._own[instance.instance_id]
+        key = (instance.instance_id, geometry or self._config.heightmaps.object_geometry)
+        if key not in self._own:
+            if key[1] == "collision" and not instance.model.collision_path:  # a catalog entry over ROS
+                instance = ObjectInstance(instance.instance_id, with_collision([instance.model], self._config)[0],
+                                          instance.scale)
+            self._own[key] = instance_heightmaps(instance, self._config, key[1])
+        return self._own[key]
 
 
 def added_volume(box_heightmap: np.ndarray, choice: PlacementChoice, pixel_size: float) -> float:

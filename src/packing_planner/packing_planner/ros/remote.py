@@ -243,7 +243,8 @@ class RemotePlacer:
         placement = response.placement
         position, quaternion = msg_to_pose(placement.pose)
         return PlacementDecision(
-            position, quaternion, int(placement.orientation_index), float(placement.score), float(response.top_height)
+            position, quaternion, int(placement.orientation_index), float(placement.score), float(response.top_height),
+            object_geometry=response.object_geometry or None,
         )
 
 

@@ -24,6 +24,7 @@ from __future__ import annotations
 
 import time
 from collections import OrderedDict
+from dataclasses import replace
 
 import numpy as np
 from packing_msgs.msg import Placement
@@ -111,8 +112,10 @@ class PlacementWorker:
         self.check_size(instance)
         if not fits_the_box(instance.extents, self.config.box):
             return None
-        maps = {instance.instance_id: self.heightmaps(instance, center_of_mass, policy_geometry(policy, self.config))}
-        return PolicyPlacer(policy, maps, self.config.box.pixel_size, trials).decide(box_heightmap, instance)
+        geometry = policy_geometry(policy, self.config)
+        maps = {instance.instance_id: self.heightmaps(instance, center_of_mass, geometry)}
+        decision = PolicyPlacer(policy, maps, self.config.box.pixel_size, trials).decide(box_heightmap, instance)
+        return None if decision is None else replace(decision, object_geometry=geometry)
 
     def box_heightmap(self, image) -> np.ndarray:
         """The request's box heightmap, checked against the configured box (shape, NaN, range)."""
@@ -244,6 +247,7 @@ class WorkerNode(Node):
             planning_time=time.perf_counter() - start,
         )
         response.top_height = decision.top_height
+        response.object_geometry = decision.object_geometry
         response.message = "placed"
         return response
 
