@@ -404,9 +404,8 @@ def run_labelling(
     check_teacher(teacher, visitor)
     folder = shard_folder(out, label_inputs(config, models, set_name, items, seed, teacher, visitor))
     paths = {case: folder / f"case{case:04d}.npz" for case in range(cases)}
-    label_cases(config, models, items, seed, paths, _label_rows, (teacher, set_name, visitor),
-                write_shard, "labelled cases",
-                workers, progress, backend, ray_address)
+    label_cases(config, models, items, seed, paths, _label_rows, (teacher, set_name, visitor), write_shard,
+                "labelled cases", workers, progress, backend, ray_address)
     states = sum(int(np.load(path)["reward"].shape[0]) for path in paths.values())
     return {"folder": str(folder), "cases": cases, "states": states, "teacher": teacher,
             "visit": visitor.name if visitor else None}
