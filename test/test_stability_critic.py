@@ -255,3 +255,15 @@ def test_a_placement_is_judged_on_the_object_shape_it_was_planned_on(slab_with_t
         planes = decision_planes(state, instance, decision, 0, lookup, CONFIG, 4)
         tops[geometry] = float(planes[CHANNELS.index("top")].max()) * CONFIG.box.height  # m
     assert tops["collision"] == pytest.approx(tops["visual"] + 0.02, abs=0.004)
+
+
+def test_the_critic_beside_the_manager_is_part_of_sp_critics_version_in_shard_keys(tmp_path):
+    from packing_planner.evaluation.benchmark import method_version
+
+    (tmp_path / "manager.pt").write_bytes(b"manager")
+    (tmp_path / "critic.pt").write_bytes(b"critic A")
+    manager = tmp_path / "manager.pt"
+    first = method_version("sp-critic+hm", (manager, None))
+    assert method_version("sp+hm", (manager, None)) == first.split("-")[0]  # the manager alone
+    (tmp_path / "critic.pt").write_bytes(b"critic B")
+    assert method_version("sp-critic+hm", (manager, None)) != first  # a new critic: its shards are not reused

@@ -39,7 +39,6 @@ from packing_planner.evaluation.machine import machine_signature
 from packing_planner.evaluation.shards import ShardStore, shard_inputs
 from packing_planner.evaluation.statistics import paired_differences, summarize
 from packing_planner.policies.methods import PLACEMENTS, SEQUENCES, make_method, method_factories, method_parts
-from packing_sim.mesh_cache import file_digest
 
 LOG = logging.getLogger(__name__)
 
@@ -120,6 +119,13 @@ def method_checkpoints(method: str, manager_checkpoint: str | Path | None, worke
     return SEQUENCES[sequence].checkpoint(manager_checkpoint), PLACEMENTS[placement].checkpoint(worker_checkpoint)
 
 
+def method_version(method: str, checkpoints: tuple[str | Path | None, str | Path | None]) -> str:
+    """A learned method's version in the shard key: its checkpoints' digests (with their companion files')."""
+    sequence, placement = method_parts(method)
+    kinds = (SEQUENCES[sequence], PLACEMENTS[placement])
+    return "-".join(kind.version(checkpoint) for kind, checkpoint in zip(kinds, checkpoints) if checkpoint is not None)
+
+
 def check_methods(methods: Sequence[str], baseline: str | None = None) -> None:
     """Fail before any work on no, unknown or repeated methods, or a baseline not among them."""
     if not methods:
@@ -174,7 +180,7 @@ def run_benchmark(
         method_factories(method, *checkpoints)
     manager_checkpoint = next((m for m, _ in learned.values() if m is not None), manager_checkpoint)
     worker_checkpoint = next((w for _, w in learned.values() if w is not None), worker_checkpoint)
-    versions = {method: "-".join(file_digest(c)[:12] for c in checkpoints if c is not None)
+    versions = {method: method_version(method, checkpoints)
                 for method, checkpoints in learned.items() if any(c is not None for c in checkpoints)}
     inputs = shard_inputs(config, models, set_name, items, seed, split)
     store = ShardStore(out, inputs, versions) if out is not None else None

@@ -42,7 +42,7 @@ from tqdm import tqdm
 
 from packing_msgs_py.plan import PackingPlan
 from packing_sim.core_share import share_cores, threads_per_worker
-from packing_sim.mesh_cache import cache_key, file_digest, write_json
+from packing_sim.mesh_cache import cache_key, write_json
 from packing_sim.object_model import ObjectInstance, ObjectModel
 from packing_sim.parent_watch import exit_with_parent
 from packing_sim.simulator import PackingSimulator
@@ -191,7 +191,7 @@ class Visitor:
     def key(self) -> dict[str, str]:
         """What identifies this visitor in a shard key."""
         prefix = "visit" if self.role == "sequence" else "visit_placement"
-        version = {f"{prefix}_version": file_digest(self.checkpoint)[:12]} if self.checkpoint else {}
+        version = {f"{prefix}_version": _ROLES[self.role][self.name].version(self.checkpoint)} if self.checkpoint else {}
         return {prefix: self.name, **version}
 
     def around(self, sequence: Any, placement: PlacementPolicy, config: PackingConfig, seed: int

@@ -22,7 +22,6 @@ from typing import Any, Sequence
 import numpy as np
 
 from packing_msgs_py.plan import PackingPlan
-from packing_sim.mesh_cache import file_digest
 from packing_sim.object_model import ObjectInstance, ObjectModel
 
 from packing_planner.evaluation.episode import PolicyPlacer, case_heightmaps, policy_geometry, run_episode
@@ -83,7 +82,7 @@ def label_key(config: PackingConfig, models: Sequence[ObjectModel], set_name: st
     digests = {}
     for role, factory in zip(("sequence", "placement"), method_factories(method)):
         if factory.checkpoint:
-            digests[f"{role}_version"] = file_digest(factory.checkpoint)[:12]
+            digests[f"{role}_version"] = factory.kind.version(factory.checkpoint)
     return {**shard_inputs(config, models, set_name, items, seed), "stability_of": method, "checks": checks,
             "factor": factor, "labels": STABILITY_LABELS, **digests}
 

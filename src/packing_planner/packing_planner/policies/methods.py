@@ -16,6 +16,8 @@ from dataclasses import dataclass
 from pathlib import Path
 from typing import Any, Callable, Generic, Mapping, TypeVar
 
+from packing_sim.mesh_cache import file_digest
+
 from packing_planner.settings import PackingConfig
 from packing_planner.policies.base import PlacementPolicy, SequencePolicy
 from packing_planner.policies.placement import (
@@ -53,6 +55,7 @@ class PolicyKind(Generic[P]):
     needs_placements: bool = False  # judges the episode's placements of its objects (no select_object alone)
     teacher: bool = False  # keeps scores a student is distilled from: per object (sequence), per candidate (placement)
     shipped: Path | None = None  # the committed checkpoint a learned policy loads when given none
+    companions: tuple[str, ...] = ()  # files beside its checkpoint that it loads too (sp-critic: the critic)
 
     def checkpoint(self, given: str | Path | None) -> str | Path | None:
         """What a policy of this kind loads: nothing for a heuristic; the given file, else the shipped one."""
@@ -61,6 +64,11 @@ class PolicyKind(Generic[P]):
         if given:
             return given
         return self.shipped if self.shipped is not None and self.shipped.is_file() else None
+
+    def version(self, checkpoint: str | Path) -> str:
+        """What identifies a loaded checkpoint in a shard key: its digest, and its companions' beside it."""
+        files = [Path(checkpoint), *(Path(checkpoint).with_name(name) for name in self.companions)]
+        return "-".join(file_digest(path)[:12] for path in files if path.is_file())
 
 
 def _learned(module: str, function: str) -> Callable[..., Any]:
@@ -92,7 +100,7 @@ SEQUENCES: dict[str, PolicyKind[SequencePolicy]] = {
                            needs_simulator=True),
     "sp-critic": PolicyKind(_learned("learned_check", "build_critic_sequence"),
                             load=_learned("learned_check", "load_checked_manager"), shipped=SHIPPED / "manager.pt",
-                            needs_placements=True),
+                            needs_placements=True, companions=("critic.pt",)),
 }
 
 PLACEMENTS: dict[str, PolicyKind[PlacementPolicy]] = {
