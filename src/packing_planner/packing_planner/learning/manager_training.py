@@ -34,13 +34,7 @@ from packing_planner.learning.learned_sequence import LearnedSequence, LoadedMan
 from packing_planner.learning.manager_data import LabelledSequenceStates, ManagerSample
 from packing_planner.learning.manager_inputs import CHANNELS
 from packing_planner.learning.manager_net import ManagerNet
-from packing_planner.learning.training_io import (
-    TrainingRun,
-    half_precision,
-    run_steps,
-    save_checkpoint,
-    write_report,
-)
+from packing_planner.learning.training_io import TrainingRun, run_steps, save_run
 from packing_planner.learning.label_shards import shard_paths
 from packing_planner.policies.placement import HeightmapMinimization
 from packing_planner.settings import PackingConfig
@@ -180,9 +174,7 @@ def train_manager(
     def save() -> None:
         described = {"train_config": asdict(train), "channels": CHANNELS, "role": "manager",
                      "box_resolution": config.box.resolution, "step": run.step, "log": run.rows}
-        save_checkpoint(checkpoint, {**run.state(), **described})
-        save_checkpoint(out / WEIGHTS_NAME, {**described, "model": half_precision(run.net.state_dict())})
-        write_report(out, run.rows, LOG_FIELDS, "distillation loss (cross-entropy)", [
+        save_run(run, checkpoint, out / WEIGHTS_NAME, described, LOG_FIELDS, "distillation loss (cross-entropy)", [
             ("validation_agreement", "validation agreement with the teacher"),
             ("validation_objects", "validation objects packed (sp+hm)"),
             ("validation_objective", "validation J (sp+hm)"),

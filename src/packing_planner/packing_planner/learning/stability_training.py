@@ -30,7 +30,7 @@ from packing_sim.object_model import ObjectModel
 from packing_planner.learning.label_shards import LabelDataError, shard_paths
 from packing_planner.learning.stability_inputs import CHANNELS, centred_view, symmetric
 from packing_planner.learning.stability_net import StabilityNet
-from packing_planner.learning.training_io import TrainingRun, half_precision, run_steps, save_checkpoint, write_report
+from packing_planner.learning.training_io import TrainingRun, run_steps, save_run
 from packing_planner.learning.worker_data import SYMMETRIES
 from packing_planner.settings import PackingConfig
 
@@ -162,9 +162,7 @@ def train_critic(train: TrainCriticConfig, config: PackingConfig, models: Sequen
     def save() -> None:
         described = {"train_config": asdict(train), "channels": CHANNELS, "role": "critic",
                      "box_resolution": config.box.resolution, "step": run.step, "log": run.rows}
-        save_checkpoint(checkpoint, {**run.state(), **described})
-        save_checkpoint(out / WEIGHTS_NAME, {**described, "model": half_precision(run.net.state_dict())})
-        write_report(out, run.rows, LOG_FIELDS, "weighted binary cross-entropy", [
+        save_run(run, checkpoint, out / WEIGHTS_NAME, described, LOG_FIELDS, "weighted binary cross-entropy", [
             ("validation_recall", "unstable placements flagged (recall)"),
             ("validation_precision", "flags that were unstable (precision)"),
         ])

@@ -73,6 +73,15 @@ def run_steps(run: TrainingRun, steps: int, loss_at: Callable[[], torch.Tensor],
                 last_save = time.monotonic()
 
 
+def save_run(run: TrainingRun, checkpoint: Path, weights: Path, described: dict[str, Any], fields: Sequence[str],
+             loss_label: str, panels: Sequence[tuple[str, ...]]) -> None:
+    """A distillation's files: the resumable `checkpoint`, the float16 `weights` to ship (both with `described`),
+    and log.csv and curve.png beside the weights."""
+    save_checkpoint(checkpoint, {**run.state(), **described})
+    save_checkpoint(weights, {**described, "model": half_precision(run.net.state_dict())})
+    write_report(weights.parent, run.rows, fields, loss_label, panels)
+
+
 def factor_at(factor: int, trained_resolution: int, resolution: int) -> int:
     """The downsampling factor that keeps a network's trained working resolution at another box resolution."""
     return max(1, round(factor * resolution / trained_resolution))
