@@ -153,7 +153,7 @@ def test_a_file_that_is_no_critic_is_refused_naming_it(tmp_path):
 class _ConstantCritic:
     """A critic stand-in: the chance it gives each object's placement, by the object's id."""
 
-    factor, resolution, threshold = 4, 200, 0.5
+    factor, resolution, threshold, volume_bias = 4, 200, 0.5, None
 
     def __init__(self, chances):
         self.chances, self.asked = chances, []
@@ -224,7 +224,9 @@ def test_the_shipped_sp_critic_plans_an_episode_without_physics_trials(boxes):
     from packing_sim.simulator import PackingSimulator
 
     sequence = policy_factory("sequence", SEQUENCES, "sp-critic")(CONFIG, 0)  # the shipped manager and critic
-    assert sequence.name == "sp-critic" and sequence.critic.threshold == pytest.approx(0.7)
+    assert sequence.name == "sp-critic" and sequence.critic.threshold == pytest.approx(0.9)
+    assert CONFIG.heuristics.manager_volume_bias == 1.0 and sequence.critic.volume_bias == 0.0
+    assert sequence.inner._config.heuristics.manager_volume_bias == 0.0  # the critic's bias, chosen with it
     case = prepare_case(CONFIG, boxes, 3, 0, split="train", progress=False)
     simulator = PackingSimulator(CONFIG.box, CONFIG.sim)
     simulator.reset()
@@ -267,3 +269,10 @@ def test_the_critic_beside_the_manager_is_part_of_sp_critics_version_in_shard_ke
     assert method_version("sp+hm", (manager, None)) == first.split("-")[0]  # the manager alone
     (tmp_path / "critic.pt").write_bytes(b"critic B")
     assert method_version("sp-critic+hm", (manager, None)) != first  # a new critic: its shards are not reused
+
+
+def test_sp_pp_is_the_critic_checked_learned_order_and_sp_plus_pp_the_unchecked_one():
+    from packing_planner.policies.methods import method_parts
+
+    assert method_parts("sp-pp") == ("sp-critic", "pp")
+    assert method_parts("sp+pp") == ("sp", "pp")

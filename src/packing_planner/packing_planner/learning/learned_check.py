@@ -6,13 +6,16 @@ in turn, the first judged stable is packed next and the ones judged unstable
 go last; here the judge is the stability critic (stability_net, trained on
 physics outcomes by `packing train critic`): a placement is judged stable when
 its predicted chance is at least the critic's threshold. No simulator is
-needed, only the placements (over ROS: worker_node's).
+needed, only the placements (over ROS: worker_node's). A critic file that
+names a `manager_volume_bias` (the shipped one: 0, chosen with its threshold
+on training cases) sets the learned order's bias toward large objects in place
+of `heuristics.manager_volume_bias`.
 Inference as for the manager: torch.inference_mode, bf16 autocast with
 channels_last where the CPU has bf16.
 """
 from __future__ import annotations
 
-from dataclasses import dataclass
+from dataclasses import dataclass, replace
 from pathlib import Path
 from typing import Any
 
@@ -45,6 +48,7 @@ class LoadedCritic:
     path: Path
     resolution: int = 200
     view: int = 0  # blocks a side of the window it sees, centred on the footprint (0: the whole box)
+    volume_bias: float | None = None  # the manager's volume bias it was selected with (None: the config's)
 
     def chance(self, planes: np.ndarray) -> float:
         """The predicted chance (0-1) that the placement of these planes (the whole box) settles stable."""
@@ -68,8 +72,10 @@ def load_critic(path: Path) -> LoadedCritic:
     train = saved["train_config"]
     net, bf16 = inference_net(StabilityNet(len(CHANNELS), int(train["width"])), saved,
                               f"stability critic {path} does not fit a critic of width {train['width']}")
+    bias = saved.get("manager_volume_bias")
     return LoadedCritic(net, int(train["factor"]), float(train["threshold"]), bf16, Path(path),
-                        int(saved.get("box_resolution", 200)), int(train.get("view", 0)))
+                        int(saved.get("box_resolution", 200)), int(train.get("view", 0)),
+                        None if bias is None else float(bias))
 
 
 @dataclass(frozen=True)
@@ -97,6 +103,9 @@ class CriticCheckedSequence:
     def __init__(self, config: PackingConfig, loaded: CheckedManager) -> None:
         if config.heuristics.bestfit_checks < 1:
             raise ValueError(f"heuristics.bestfit_checks must be at least 1, got {config.heuristics.bestfit_checks}")
+        if loaded.critic.volume_bias is not None:  # selected together with the critic: it overrides the config's
+            config = replace(config, heuristics=replace(config.heuristics,
+                                                        manager_volume_bias=loaded.critic.volume_bias))
         self.inner = LearnedSequence(config, loaded.manager)
         self.critic = loaded.critic
         self._config = config

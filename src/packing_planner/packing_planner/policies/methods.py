@@ -139,7 +139,7 @@ METHODS: dict[str, tuple[str, str]] = {
     "stable-hm": ("bbox", "stable-hm"),
     "bbox-pp": ("bbox", "pp"),
     "sp-hm": ("sp", "hm"),
-    "sp-pp": ("sp", "pp"),
+    "sp-pp": ("sp-critic", "pp"),  # the paper's SP-PP here: the learned order checked by the critic (sp+pp: unchecked)
 }
 
 
