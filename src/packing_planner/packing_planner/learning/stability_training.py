@@ -103,8 +103,12 @@ class StabilityLabels:
 
 
 def critic_loss(net: StabilityNet, planes: np.ndarray, stable: np.ndarray, unstable_weight: float) -> torch.Tensor:
-    """Weighted binary cross-entropy of the logits against the outcomes."""
-    logits = net(torch.from_numpy(planes.astype(np.float32)))
+    """Weighted binary cross-entropy of the critic's logits on `planes` against the outcomes."""
+    return logit_loss(net(torch.from_numpy(planes.astype(np.float32))), stable, unstable_weight)
+
+
+def logit_loss(logits: torch.Tensor, stable: np.ndarray, unstable_weight: float) -> torch.Tensor:
+    """Weighted binary cross-entropy of logits against the outcomes (unstable ones weighted `unstable_weight`)."""
     target = torch.from_numpy(stable.astype(np.float32))
     weight = torch.where(target > 0.5, 1.0, unstable_weight)
     return torch.nn.functional.binary_cross_entropy_with_logits(logits.float(), target, weight=weight)
@@ -117,9 +121,9 @@ def evaluate(net: StabilityNet, labels: StabilityLabels, indices: np.ndarray, tr
     with torch.inference_mode():
         for start in range(0, len(indices), chunk):
             picks = indices[start:start + chunk]
-            losses.append(float(critic_loss(net, labels.planes[picks], labels.stable[picks], train.unstable_weight))
-                          * len(picks))
-            chances.append(torch.sigmoid(net(torch.from_numpy(labels.planes[picks].astype(np.float32)))).numpy())
+            logits = net(torch.from_numpy(labels.planes[picks].astype(np.float32)))
+            losses.append(float(logit_loss(logits, labels.stable[picks], train.unstable_weight)) * len(picks))
+            chances.append(torch.sigmoid(logits).numpy())
     chance = np.concatenate(chances)
     unstable, flagged = ~labels.stable[indices], chance < train.threshold
     recall = float((flagged & unstable).sum() / max(1, unstable.sum()))
