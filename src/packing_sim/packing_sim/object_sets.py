@@ -265,6 +265,12 @@ def with_collision(
             return [future.result() for future in futures]
 
 
+def instance_with_collision(instance: ObjectInstance, config: SceneConfig) -> ObjectInstance:
+    """`instance`, its model given a collision shape (with_collision) if it has none (a catalog entry over ROS)."""
+    if instance.model.collision_path:
+        return instance
+    return ObjectInstance(instance.instance_id, with_collision([instance.model], config)[0], instance.scale)
+
 def draw_case(
     models: Sequence[ObjectModel], items: int, seed: int, cases: CaseConfig, split: str = "test"
 ) -> list[ObjectInstance]:

@@ -38,7 +38,7 @@ from typing import Callable, Sequence
 import numpy as np
 
 from packing_sim.object_model import ObjectInstance
-from packing_sim.object_sets import with_collision
+from packing_sim.object_sets import instance_with_collision
 
 from packing_planner.geometry.box_heightmap import place_on_heightmap
 from packing_planner.geometry.object_heightmaps import OrientedHeightmaps, instance_heightmaps
@@ -65,9 +65,8 @@ class HeightmapLookup:
             return shared[instance.instance_id]
         key = (instance.instance_id, geometry or self._config.heightmaps.object_geometry)
         if key not in self._own:
-            if key[1] == "collision" and not instance.model.collision_path:  # a catalog entry over ROS
-                instance = ObjectInstance(instance.instance_id, with_collision([instance.model], self._config)[0],
-                                          instance.scale)
+            if key[1] == "collision":
+                instance = instance_with_collision(instance, self._config)
             self._own[key] = instance_heightmaps(instance, self._config, key[1])
         return self._own[key]
 

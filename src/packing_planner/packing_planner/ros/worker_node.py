@@ -37,7 +37,7 @@ from packing_sim.node_runner import run_node, service_callback
 from packing_sim.config import BoxSpec, ConfigError
 from packing_planner.settings import PackingConfig
 from packing_sim.object_model import MeshError, ObjectInstance
-from packing_sim.object_sets import with_collision
+from packing_sim.object_sets import instance_with_collision
 from packing_sim.object_views import ObjectHeightmapError
 from packing_sim.ros_config import declare_config_parameters, declare_node_parameter
 
@@ -150,9 +150,8 @@ class PlacementWorker:
             self._heightmaps.move_to_end(key)
             return self._heightmaps[key]
         try:
-            if geometry == "collision" and not instance.model.collision_path:
-                model = with_collision([instance.model], self.config)[0]
-                instance = ObjectInstance(instance.instance_id, model, instance.scale)
+            if geometry == "collision":
+                instance = instance_with_collision(instance, self.config)
             mesh = instance.scaled_mesh(geometry)
         except (OSError, ValueError, MeshError) as err:
             raise PlacementRequestError(f"cannot load the {geometry} shape of mesh_path "
